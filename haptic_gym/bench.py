@@ -1,0 +1,84 @@
+"""Benchmarks that print ratios against a baseline run in the same process."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from haptic_gym.passivity import BUILTIN, make_controller, physical_limit
+
+
+def controller_inputs(n_ticks: int = 10_000, seed: int = 0, n: int = 3) -> dict[str, np.ndarray]:
+    """A fixed, seeded set of PC inputs: feasible references, anisotropic limits and motions.
+
+    ``f_max`` is drawn per tick with one axis down to a third of the others; ``f_ref`` lies inside
+    the box; ``v`` is dominated by one axis on half of the ticks; the demand spans 1 % to 10× the
+    physical limit, so that limited and unlimited PCs both get tested.
+    """
+    rng = np.random.default_rng(seed)
+    f_max = rng.uniform(5.0, 15.0, (n_ticks, n))
+    weak = rng.integers(0, n, n_ticks)
+    f_max[np.arange(n_ticks), weak] /= 3.0
+    f_ref = rng.uniform(-1.0, 1.0, (n_ticks, n)) * f_max
+    v = rng.normal(0.0, 1.0, (n_ticks, n))
+    dom = rng.random(n_ticks) < 0.5
+    v[dom, 0] *= 6.0
+    v *= rng.uniform(0.01, 1.0, (n_ticks, 1))
+    ts = 2e-4
+    limit = ts * (np.einsum("ij,ij->i", f_ref, v) + np.einsum("ij,ij->i", f_max, np.abs(v)))
+    energy = -np.maximum(limit, 1e-9) * np.exp(rng.uniform(np.log(0.01), np.log(10.0), n_ticks))
+    return {"f_ref": f_ref, "v": v, "energy": energy, "f_max": f_max}
+
+
+def bench_controllers(n_ticks: int = 10_000, seed: int = 0, qp_ticks: int | None = None) -> str:
+    """Time every built-in controller's ``step`` and score its dissipation on a fixed input set.
+
+    Returns:
+        A Markdown table: µs per ``step`` (3-DoF), the speed ratio to ``qp``, the mean share of
+        the physical limit dissipated, and the shares of ticks leaving the box or pulling.
+    """
+    data = controller_inputs(n_ticks, seed)
+    f_ref, v, energy, f_max = data["f_ref"], data["v"], data["energy"], data["f_max"]
+    limits = np.array([physical_limit(f_ref[k], v[k], energy[k], f_max[k]) for k in range(n_ticks)])
+    rows = []
+    timings = {}
+    for name in BUILTIN:
+        pc = make_controller(name)
+        # Timing: step() over the recorded sequence (observer runs, outputs reused).
+        reps = n_ticks if name != "qp" else (qp_ticks or min(n_ticks, 1000))
+        fr = [f_ref[k] for k in range(reps)]
+        vv = [v[k] for k in range(reps)]
+        fm = [f_max[k] for k in range(reps)]
+        best = np.inf
+        for _ in range(3 if name != "qp" else 1):
+            pc.reset()
+            step = pc.step
+            t0 = time.perf_counter()
+            for k in range(reps):
+                step(fr[k], vv[k], fm[k])
+            best = min(best, (time.perf_counter() - t0) / reps)
+        timings[name] = best
+        # Quality: pure dissipate() on the fixed energies.
+        share = np.zeros(n_ticks)
+        out = np.zeros(n_ticks, bool)
+        pull = np.zeros(n_ticks, bool)
+        for k in range(n_ticks):
+            r = pc.dissipate(f_ref[k], v[k], energy[k], f_max[k])
+            share[k] = r.dissipated / limits[k] if limits[k] > 0 else 1.0
+            out[k] = bool(np.any(np.abs(r.f_cmd) > f_max[k] * (1 + 1e-9)))
+            pull[k] = float(r.f_cmd @ f_ref[k]) < -1e-9 * float(f_ref[k] @ f_ref[k])
+        rows.append((name, best * 1e6, share.mean(), out.mean(), pull.mean()))
+    t_qp = timings["qp"]
+    lines = [
+        f"PC benchmark: {n_ticks} seeded 3-DoF ticks (seed {seed}); time = best of runs of step()",
+        "",
+        "| controller | µs/step | × faster than qp | mean share of physical limit "
+        "| ticks outside box | ticks pulling |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    for name, us, share, out, pull in rows:
+        lines.append(
+            f"| {name} | {us:.2f} | {t_qp * 1e6 / us:.0f} | {share:.3f} | {out:.1%} | {pull:.1%} |"
+        )
+    return "\n".join(lines)

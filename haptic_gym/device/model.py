@@ -1,0 +1,228 @@
+"""The MuJoCo model of the Delta haptic device: loading, geometry, assembly.
+
+The paper's device (a PERCRO Delta-like 3-DoF interface, Frisoli et al. 2004, FAULHABER 3890 024
+CR motors through capstans) has no published geometry, so the numbers below are chosen to be
+haptic-device sized and are documented here with their reasoning. ``envs/delta.xml`` holds them;
+:class:`DeltaDevice` reads the geometry back from the compiled model so the closed-form
+kinematics can never drift from the simulated mechanism.
+
+=========================  ==========  =======================================================
+quantity                   value       source / assumption
+=========================  ==========  =======================================================
+base radius ``R``          0.090 m     hinge-axis circle; desktop Deltas (Force Dimension
+                                       delta.3/omega.3, Novint Falcon) sit at 0.05-0.12 m
+platform radius ``r``      0.030 m     handle platform of a desktop device
+upper arm ``L_a``          0.120 m     ``../shared/FACTS.md`` (prototype that simulated well)
+forearm ``L_b``            0.200 m     ``../shared/FACTS.md``
+leg azimuths               0/120/240°  symmetric Delta
+home position              z = -0.15 m upper arms 22.5° below horizontal, well-conditioned J
+upper-arm mass             0.08 kg     aluminium arm + capstan sector (assumption)
+forearm mass               0.04 kg     carbon rod pair + joints (assumption)
+platform + handle mass     0.07 kg     (assumption)
+rotor inertia (armature)   1.4e-3      1.4e-5 kg·m² rotor (3890/3863 CR catalogue class:
+                           kg·m²       3863 CR datasheet lists 120 g·cm²) × capstan 10²
+joint viscous damping      0.01        bearings + capstan (assumption; ~0.7 N·s/m at the
+                           N·m·s/rad   handle, small next to the hand's damping)
+joint range                -50..95°    mechanical stops (assumption)
+continuous motor torque    0.224 N·m   FAULHABER 3890 ... CR series rating (224 mNm; the
+                                       smaller 3863 CR is rated 150-159 mNm)
+capstan ratio              10:1        typical PERCRO capstan reduction (assumption)
+joint torque limit         2.24 N·m    = 0.224 N·m × 10; ≈36 N vertically at home, above the
+                                       paper's 25 N mean contact force
+=========================  ==========  =======================================================
+
+Coulomb friction of the motors (3863 CR: 6.5 mN·m, ×10 at the joint) is left out by default:
+it would add three friction rows to every solver call and hide the very energy leak the
+benchmark is about; pass ``frictionloss`` to :class:`DeltaDevice` to add it.
+
+The loops are closed by ``<equality><connect>`` with ``solref="0.0004 1"`` and
+``solimp="0.99 0.999 0.0001 0.5 2"`` (FACTS: the default softness behaves like a 1.2 kN/m spring);
+the time constant 0.4 ms stays above MuJoCo's ``2·timestep`` clamp for every substep count
+≥ 1 at 5 kHz.
+"""
+
+from __future__ import annotations
+
+import importlib.resources
+import math
+import os
+
+import numpy as np
+
+if "MUJOCO_GL" not in os.environ and not (
+    os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+):  # headless: EGL works with nothing extra on these machines (FACTS)
+    os.environ["MUJOCO_GL"] = "egl"
+
+import mujoco  # noqa: E402
+
+from haptic_gym.device.kinematics import DeltaKinematics  # noqa: E402
+
+__all__ = ["HOME", "DeltaDevice", "load_model", "model_path"]
+
+#: Default handle position (m, base frame): the platform body's reference position.
+HOME = (0.0, 0.0, -0.15)
+
+
+def model_path() -> str:
+    """Filesystem path of the packaged ``delta.xml``."""
+    return str(importlib.resources.files("haptic_gym.assets") / "delta.xml")
+
+
+def load_model() -> mujoco.MjModel:
+    """Compile the packaged Delta model (``haptic_gym.assets/delta.xml``)."""
+    ref = importlib.resources.files("haptic_gym.assets") / "delta.xml"
+    return mujoco.MjModel.from_xml_string(ref.read_text())
+
+
+def _rot_y(t: float) -> np.ndarray:
+    c, s = math.cos(t), math.sin(t)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def _rot_z(t: float) -> np.ndarray:
+    c, s = math.cos(t), math.sin(t)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+class DeltaDevice:
+    """A compiled Delta model plus the index bookkeeping the haptic loop needs.
+
+    Args:
+        model: A compiled model; ``None`` loads the packaged ``delta.xml``.
+        frictionloss: Coulomb friction of each actuated joint (N·m), 0 by default.
+        gravity_balanced: Cancel gravity on the device links (counterweights or software
+            compensation outside the torque budget); the hand body is always compensated.
+
+    Attributes:
+        model, data: The MuJoCo model and data.
+        kin: Closed-form kinematics with the geometry read from ``model``.
+        home: Platform reference position (m), where the slide joints read zero.
+        qadr_base, dadr_base: qpos / dof addresses of the three actuated hinges.
+        qadr_slide, dadr_slide: qpos / dof addresses of the platform's x, y, z slides.
+    """
+
+    def __init__(
+        self,
+        model: mujoco.MjModel | None = None,
+        frictionloss: float = 0.0,
+        gravity_balanced: bool = True,
+    ) -> None:
+        m = load_model() if model is None else model
+        self.model = m
+        self.data = mujoco.MjData(m)
+        jid = [m.joint(f"base_{i}").id for i in range(3)]
+        self.qadr_base = tuple(int(m.jnt_qposadr[j]) for j in jid)
+        self.dadr_base = tuple(int(m.jnt_dofadr[j]) for j in jid)
+        sid = [m.joint(f"slide_{a}").id for a in "xyz"]
+        self.qadr_slide = tuple(int(m.jnt_qposadr[j]) for j in sid)
+        self.dadr_slide = tuple(int(m.jnt_dofadr[j]) for j in sid)
+        self.qadr_elbow = tuple(
+            (int(m.jnt_qposadr[m.joint(f"elbow_{i}_a").id]), int(m.jnt_qposadr[m.joint(f"elbow_{i}_b").id]))
+            for i in range(3)
+        )
+        self.jid_slide = tuple(sid)
+        self.body_platform = m.body("platform").id
+        self.body_hand = m.body("hand").id
+        self.mocap_target = int(m.body_mocapid[m.body("hand_target").id])
+        self.geom_wall = m.geom("wall").id
+        self.site_handle = m.site("handle").id
+        self.actuator_ids = tuple(m.actuator(f"motor_{i}").id for i in range(3))
+        self.home = tuple(float(v) for v in m.body_pos[self.body_platform])
+        self.kin = self._read_kinematics()
+        self._link_bodies = [
+            m.body(f"{part}_{i}").id for i in range(3) for part in ("upper", "fore")
+        ] + [self.body_platform]
+        self.set_gravity_balanced(gravity_balanced)
+        for j in jid:
+            m.dof_frictionloss[m.jnt_dofadr[j]] = float(frictionloss)
+
+    # ------------------------------------------------------------------ geometry
+    def _read_kinematics(self) -> DeltaKinematics:
+        m = self.model
+        radii, angles = [], []
+        for i in range(3):
+            bp = m.body_pos[m.body(f"upper_{i}").id]
+            if abs(bp[2]) > 1e-12:
+                raise ValueError("delta.xml: the base hinges must lie in the z = 0 plane")
+            radii.append(math.hypot(bp[0], bp[1]))
+            angles.append(math.atan2(bp[1], bp[0]))
+        la = float(m.body_pos[m.body("fore_0").id][0])
+        lb = float(-m.site_pos[m.site("fore_end_0").id][2])
+        ap = m.site_pos[m.site("attach_0").id]
+        r = math.hypot(ap[0], ap[1])
+        if max(radii) - min(radii) > 1e-9:
+            raise ValueError("delta.xml: the three legs must share one base radius")
+        return DeltaKinematics(radii[0], r, la, lb, angles)
+
+    def set_gravity_balanced(self, on: bool) -> None:
+        """Cancel (``True``) or restore (``False``) gravity on the device links."""
+        for b in self._link_bodies:
+            self.model.body_gravcomp[b] = 1.0 if on else 0.0
+
+    def set_timestep(self, dt: float) -> None:
+        """Physics timestep (s) of one substep."""
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise ValueError(f"timestep must be > 0 s, got {dt!r}")
+        self.model.opt.timestep = float(dt)
+
+    def set_torque_range(self, limits: tuple[float, float, float]) -> None:
+        """MuJoCo-side actuator ranges (N·m); the loop saturates first, this is a backstop."""
+        for a, lim in zip(self.actuator_ids, limits, strict=True):
+            self.model.actuator_ctrlrange[a] = (-lim, lim)
+
+    def set_wall_height(self, z: float) -> None:
+        """Move the drawn wall plate to height ``z`` (m). Drawing only, it never collides."""
+        self.model.geom_pos[self.geom_wall][2] = float(z)
+
+    # ------------------------------------------------------------------ state
+    def assemble(self, p: tuple[float, float, float] | np.ndarray) -> np.ndarray:
+        """Put the device, at rest, with its handle at ``p`` (m), loops exactly closed.
+
+        All joint positions (actuated, elbows, slides) are set from the closed-form IK, the
+        velocities zeroed and ``mj_forward`` run. Returns the actuated joint angles (rad).
+
+        Raises:
+            KinematicsError: When ``p`` is outside the workspace.
+        """
+        m, d, kin = self.model, self.data, self.kin
+        px, py, pz = (float(v) for v in p)
+        q = kin.ik(px, py, pz)
+        pvec = np.array([px, py, pz])
+        la, r = kin.upper_arm, kin.platform_radius
+        mujoco.mj_resetData(m, d)
+        for i in range(3):
+            phi = kin.leg_angles[i]
+            u = np.array([math.cos(phi), math.sin(phi), 0.0])
+            elbow = kin.base_radius * u + la * (
+                math.cos(q[i]) * u - math.sin(q[i]) * np.array([0.0, 0.0, 1.0])
+            )
+            rod = (pvec + r * u - elbow) / kin.forearm
+            # Forearm frame = R_y(alpha) R_x(beta) in the upper-arm frame; rod along its -z.
+            du = _rot_y(q[i]).T @ _rot_z(phi).T @ rod
+            d.qpos[self.qadr_base[i]] = q[i]
+            d.qpos[self.qadr_elbow[i][0]] = math.atan2(-du[0], -du[2])
+            d.qpos[self.qadr_elbow[i][1]] = math.asin(max(-1.0, min(1.0, du[1])))
+        for j in range(3):
+            d.qpos[self.qadr_slide[j]] = (px, py, pz)[j] - self.home[j]
+        d.qvel[:] = 0.0
+        mujoco.mj_forward(m, d)
+        return np.array(q)
+
+    def joint_angles(self) -> np.ndarray:
+        """Actuated joint angles (rad) in the simulation (no encoder model)."""
+        return self.data.qpos[list(self.qadr_base)].copy()
+
+    def handle_position(self) -> np.ndarray:
+        """Handle position (m, base frame) as MuJoCo's slide joints give it."""
+        return np.array(self.home) + self.data.qpos[list(self.qadr_slide)]
+
+    def loop_closure_error(self) -> float:
+        """Largest distance (m) between a forearm end and its platform attachment."""
+        d, m = self.data, self.model
+        err = 0.0
+        for i in range(3):
+            a = d.site_xpos[m.site(f"fore_end_{i}").id]
+            b = d.site_xpos[m.site(f"attach_{i}").id]
+            err = max(err, float(np.linalg.norm(a - b)))
+        return err

@@ -1,0 +1,276 @@
+"""The passivity-controller interface every PC in the library implements."""
+
+from __future__ import annotations
+
+import math
+from typing import ClassVar
+
+import numpy as np
+
+from haptic_gym.passivity.observer import EnergyObserver
+from haptic_gym.passivity.result import Dissipation
+
+#: Velocities whose squared component along a stage's direction is below this share of ``vᵀv``
+#: (|v_dir| < 1e-6 |v|) are treated as zero: such a direction is known mostly to rounding error,
+#: and a box-limited damping along it could dissipate at most ``Ts·Σf_max·1e-6·|v|`` anyway.
+DIRECTION_EPS = 1e-12
+
+#: A velocity with ``vᵀv`` below this (|v| < 1e-15 m/s or rad/s) is at rest: no damping can
+#: dissipate through it, and dividing by it would overflow. Likewise a reference with ``fᵀf``
+#: below it (|f| < 1e-15 N or N·m) has no direction and counts as ``f_ref = 0``.
+VV_REST = 1e-30
+
+
+def _as_vector(name: str, x: object) -> np.ndarray:
+    try:
+        a = np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a 1-D array of numbers, got {x!r}") from exc
+    if a.ndim != 1 or a.shape[0] == 0:
+        raise ValueError(f"{name} must be a non-empty 1-D array, got shape {a.shape}")
+    bad = ~np.isfinite(a)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"{name} must be finite, got {name}[{i}] = {a[i]!r}")
+    return a
+
+
+def check_inputs(
+    f_ref: object, v: object, energy: object, f_max: object
+) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+    """Validate one tick's PC inputs and return them as float64 arrays.
+
+    Raises:
+        ValueError: naming the bad value: non-finite entries, shapes that differ, a non-finite
+            energy, or a limit ``f_max_i <= 0``.
+    """
+    f = _as_vector("f_ref", f_ref)
+    vv = _as_vector("v", v)
+    m = _as_vector("f_max", f_max)
+    if not (f.shape == vv.shape == m.shape):
+        raise ValueError(
+            f"f_ref, v and f_max must have the same shape, got {f.shape}, {vv.shape}, {m.shape}"
+        )
+    try:
+        e = float(energy)  # type: ignore[arg-type]
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"energy must be a number of joules, got {energy!r}") from exc
+    if not math.isfinite(e):
+        raise ValueError(f"energy must be finite, got {e!r} J")
+    low = m <= 0.0
+    if low.any():
+        i = int(np.flatnonzero(low)[0])
+        raise ValueError(f"f_max must be > 0 on every axis, got f_max[{i}] = {m[i]!r}")
+    return f, vv, e, m
+
+
+class PassivityController:
+    """Base class of a passivity controller (PC).
+
+    A PC maps one tick's reference ``f_ref`` (the force the virtual environment asks the device to
+    render on the operator), the velocity ``v`` in the same coordinates, the observer energy and
+    the per-axis limit ``f_max`` to a command ``f_cmd = f_ref + d`` that dissipates
+    ``-Ts·d·v >= 0``. Coordinates are the port's: joint torques and joint rates, or Cartesian
+    forces and velocities; the PC never needs to know which.
+
+    Subclasses implement ``_k3`` (three axes, plain floats: the fast path a 5 kHz loop uses) and
+    ``_kn`` (any number of axes, numpy); both are only called with ``energy < 0``.
+
+    Args:
+        ts: Sample time of the loop (s).
+        observer: Observer form used by ``step``: ``"displacement"`` (default) or ``"power"``.
+    """
+
+    name: ClassVar[str] = ""
+    #: One line for listings: what it does and where it comes from.
+    summary: ClassVar[str] = ""
+
+    def __init__(self, ts: float = 2e-4, observer: str = "displacement") -> None:
+        self.observer = EnergyObserver(ts, observer)
+        self.ts = self.observer.ts
+        self._res = Dissipation(np.zeros(3))
+        self._out = memoryview(self._res.f_cmd)  # item writes cost less than ndarray's
+        self._held: np.ndarray | None = None
+        self._h0 = self._h1 = self._h2 = 0.0
+
+    # ------------------------------------------------------------------ state
+    @property
+    def energy(self) -> float:
+        """Energy booked by the observer so far (J)."""
+        return self.observer.energy
+
+    def reset(self, energy: float = 0.0) -> None:
+        """Start a new episode: observer energy ``energy`` J, no force held."""
+        self.observer.reset(energy)
+        self._held = None
+        self._h0 = self._h1 = self._h2 = 0.0
+
+    # ------------------------------------------------------------------ pure
+    def dissipate(
+        self, f_ref: np.ndarray, v: np.ndarray, energy: float, f_max: np.ndarray
+    ) -> Dissipation:
+        """Decide one tick's command without touching any state.
+
+        Args:
+            f_ref: Reference force the environment asks for (N or N·m), shape ``(n,)``.
+            v: Device velocity in the same coordinates (m/s or rad/s), shape ``(n,)``.
+            energy: Observer energy (J); the PC acts only when it is negative.
+            f_max: Per-axis limit of the command (N or N·m), shape ``(n,)``, every entry > 0.
+
+        Returns:
+            A new :class:`Dissipation`.
+
+        Raises:
+            ValueError: on non-finite values, shapes that differ or a limit ``<= 0``.
+        """
+        f, vv, e, m = check_inputs(f_ref, v, energy, f_max)
+        if e >= 0.0:
+            return Dissipation(f.copy(), e)
+        if f.shape[0] == 3:
+            f0, f1, f2 = f.tolist()
+            v0, v1, v2 = vv.tolist()
+            m0, m1, m2 = m.tolist()
+            c0, c1, c2, diss, a, ao = self._k3(f0, f1, f2, v0, v1, v2, e, m0, m1, m2)
+            return Dissipation(np.array([c0, c1, c2]), e, diss, a, ao)
+        c, diss, a, ao = self._kn(f, vv, e, m)
+        return Dissipation(c, e, diss, a, ao)
+
+    def _k3(
+        self,
+        f0: float,
+        f1: float,
+        f2: float,
+        v0: float,
+        v1: float,
+        v2: float,
+        e: float,
+        m0: float,
+        m1: float,
+        m2: float,
+    ) -> tuple[float, float, float, float, float, float]:
+        c, diss, a, ao = self._kn(
+            np.array([f0, f1, f2]), np.array([v0, v1, v2]), e, np.array([m0, m1, m2])
+        )
+        c0, c1, c2 = c.tolist()
+        return c0, c1, c2, diss, a, ao
+
+    def _kn(
+        self, f: np.ndarray, v: np.ndarray, e: float, m: np.ndarray
+    ) -> tuple[np.ndarray, float, float, float]:
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ per tick
+    def step(
+        self,
+        f_ref: np.ndarray,
+        v: np.ndarray,
+        f_max: np.ndarray,
+        dx: np.ndarray | None = None,
+        f_held: np.ndarray | None = None,
+    ) -> Dissipation:
+        """Run one tick: observe, then dissipate.
+
+        Args:
+            f_ref: Reference force of this tick (N or N·m), shape ``(n,)``.
+            v: Velocity of this tick (m/s or rad/s), shape ``(n,)``.
+            f_max: Per-axis command limit (N or N·m), shape ``(n,)``, entries > 0.
+            dx: Displacement since the last tick (m or rad), displacement form only;
+                ``Ts·v`` when omitted (exact for a backward-difference velocity).
+            f_held: Force actually held over the last tick, after any saturation, displacement
+                form only; the previous ``f_cmd`` when omitted.
+
+        Returns:
+            This controller's :class:`Dissipation`, overwritten by the next call.
+        """
+        try:
+            f0, f1, f2 = f_ref.tolist()  # type: ignore[union-attr]
+            v0, v1, v2 = v.tolist()  # type: ignore[union-attr]
+            m0, m1, m2 = f_max.tolist()  # type: ignore[union-attr]
+            obs = self.observer
+            if obs.power:
+                w = obs.ts * (f0 * v0 + f1 * v1 + f2 * v2)
+            else:
+                if f_held is None:
+                    h0, h1, h2 = self._h0, self._h1, self._h2
+                else:
+                    h0, h1, h2 = f_held.tolist()
+                if dx is None:
+                    w = obs.ts * (h0 * v0 + h1 * v1 + h2 * v2)
+                else:
+                    d0, d1, d2 = dx.tolist()
+                    w = h0 * d0 + h1 * d1 + h2 * d2
+            s = f0 + f1 + f2 + v0 + v1 + v2 + w
+            if s - s != 0.0 or not (m0 > 0.0 and m1 > 0.0 and m2 > 0.0) or m0 + m1 + m2 == math.inf:
+                raise ValueError  # the general path names the bad value
+        except (AttributeError, TypeError, ValueError):
+            return self._step_general(f_ref, v, f_max, dx, f_held)
+        e = obs.energy - w
+        obs.energy = e
+        if e < 0.0:
+            c0, c1, c2, diss, a, ao = self._k3(f0, f1, f2, v0, v1, v2, e, m0, m1, m2)
+            if obs.power:
+                obs.energy = e + diss
+        else:
+            c0, c1, c2, diss, a, ao = f0, f1, f2, 0.0, 0.0, 0.0
+        self._h0 = c0
+        self._h1 = c1
+        self._h2 = c2
+        out = self._out
+        out[0] = c0
+        out[1] = c1
+        out[2] = c2
+        res = self._res
+        res.energy = e
+        res.dissipated = diss
+        res.alpha = a
+        res.alpha_o = ao
+        return res
+
+    def _step_general(
+        self,
+        f_ref: object,
+        v: object,
+        f_max: object,
+        dx: object | None,
+        f_held: object | None,
+    ) -> Dissipation:
+        f, vv, _, m = check_inputs(f_ref, v, 0.0, f_max)
+        n = f.shape[0]
+        obs = self.observer
+        if obs.power:
+            w = obs.work(f, vv)
+        else:
+            if f_held is None:
+                if n == 3 and self._held is None:
+                    held = np.array([self._h0, self._h1, self._h2])
+                else:
+                    held = self._held if self._held is not None else np.zeros(n)
+            else:
+                held = _as_vector("f_held", f_held)
+            d = None if dx is None else _as_vector("dx", dx)
+            if held.shape != f.shape or (d is not None and d.shape != f.shape):
+                raise ValueError(
+                    f"f_held and dx must have the shape of f_ref {f.shape}, got "
+                    f"{held.shape} and {None if d is None else d.shape}"
+                )
+            w = obs.work(f, vv, d, held)
+        e = obs.charge(w)
+        res = self.dissipate(f, vv, e, m)
+        obs.book(res.dissipated)
+        if n == 3:
+            self._h0, self._h1, self._h2 = res.f_cmd.tolist()
+            self._held = None
+        else:
+            self._held = res.f_cmd.copy()
+        if self._res.f_cmd.shape != res.f_cmd.shape:
+            self._res = Dissipation(np.zeros(n))
+            self._out = memoryview(self._res.f_cmd)
+        self._res.f_cmd[:] = res.f_cmd
+        self._res.energy = res.energy
+        self._res.dissipated = res.dissipated
+        self._res.alpha = res.alpha
+        self._res.alpha_o = res.alpha_o
+        return self._res
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(ts={self.ts}, observer={self.observer.form!r})"

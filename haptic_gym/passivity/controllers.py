@@ -1,0 +1,373 @@
+"""The closed-form passivity controllers: the paper's method, its baselines and our exact variant.
+
+Every PC here returns ``f_cmd = f_ref + d`` and dissipates ``-Ts·d·v`` (the project's sign
+convention; the paper writes ``f̂ = -f_ref`` and ``f_cmd = f̂ + α v``). Each class has a
+three-axis fast path in plain floats (``_k3``) and a numpy path for any dimension (``_kn``);
+the tests check that both agree.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from haptic_gym.passivity.base import DIRECTION_EPS, VV_REST, PassivityController
+
+_INF = math.inf
+
+
+class NoController(PassivityController):
+    """No stabilizer: ``f_cmd = f_ref`` whatever the observer says.
+
+    Example:
+        With ``f_ref = (1, 2, 3)``, ``energy = -1 J``: ``f_cmd = (1, 2, 3)``, nothing dissipated.
+    """
+
+    name = "none"
+    summary = "no stabilizer: renders f_ref as it is"
+
+    def _k3(self, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
+        return f0, f1, f2, 0.0, 0.0, 0.0
+
+    def _kn(self, f, v, e, m):
+        return f.copy(), 0.0, 0.0, 0.0
+
+
+class TDPA(PassivityController):
+    """Time Domain Passivity Approach PC (Hannaford & Ryu 2002), unlimited damping.
+
+    ``α = -E / (Ts vᵀv)``, ``d = -α v``: the whole demand is paid in one tick, whatever force it
+    takes. ``α = 0`` when ``v = 0`` (nothing can be dissipated without motion).
+    """
+
+    name = "tdpa"
+    summary = "Hannaford & Ryu 2002: d = -alpha v, alpha = -E/(Ts v'v), unlimited"
+
+    def _cap(self, vv: float, m: object) -> float:
+        return _INF
+
+    def _k3(self, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
+        vv = v0 * v0 + v1 * v1 + v2 * v2
+        if vv <= VV_REST:
+            return f0, f1, f2, 0.0, 0.0, 0.0
+        a = -e / (self.ts * vv)
+        cap = self._cap(vv, (m0, m1, m2))
+        if a > cap:
+            a = cap
+        return f0 - a * v0, f1 - a * v1, f2 - a * v2, self.ts * a * vv, a, 0.0
+
+    def _kn(self, f, v, e, m):
+        vv = float(v @ v)
+        if vv <= VV_REST:
+            return f.copy(), 0.0, 0.0, 0.0
+        a = min(-e / (self.ts * vv), self._cap(vv, m))
+        return f - a * v, self.ts * a * vv, a, 0.0
+
+
+class SampleTimeTDPA(TDPA):
+    """TDPA with a time-based damping cap: ``α <= 2·mass / Ts``.
+
+    ``2m/Ts`` is the largest damping a zero-order-held damper can apply to a mass ``m`` sampled
+    every ``Ts`` before the discrete loop ``v(k+1) = (1 - α Ts/m) v(k)`` overshoots and goes
+    unstable (the classic sampled-damper bound, Colgate & Schenkel 1997; the paper's reference
+    for sample-time-based limits is Ott et al. 2011). It knows nothing about the actuators:
+    the paper (after Porcini et al. 2023) calls such bounds ineffective, too low for strong motors
+    at short ``Ts`` and too high for weak ones.
+
+    Args:
+        mass: Apparent inertia in port units (kg in the Cartesian port, kg·m² in the joint port).
+            The default, 2e-3 kg·m², is of the order of a haptic Delta's reflected joint inertia.
+        ts: Sample time (s).
+        observer: Observer form.
+    """
+
+    name = "tdpa-sample-time"
+    summary = "TDPA with the time-based cap alpha <= 2 m / Ts (Colgate & Schenkel; Ott 2011)"
+
+    def __init__(self, mass: float = 2e-3, ts: float = 2e-4, observer: str = "displacement"):
+        super().__init__(ts=ts, observer=observer)
+        if not (math.isfinite(mass) and mass > 0):
+            raise ValueError(f"mass must be a finite inertia > 0 (port units), got {mass!r}")
+        self.mass = float(mass)
+        self.alpha_max = 2.0 * self.mass / self.ts
+
+    def _cap(self, vv, m):
+        return self.alpha_max
+
+
+class NormLimitedTDPA(TDPA):
+    """Norm-limited PC (Porcini et al. 2023, the paper's eq. 3): ``||α v|| <= ||f_max||``.
+
+    ``α_MAX = sqrt(f_maxᵀf_max / vᵀv)``. The bound holds on the norm, not per axis: a velocity
+    along one axis may spend the other axes' capability there, which is the first failure the
+    paper shows.
+    """
+
+    name = "norm-limited"
+    summary = "Porcini et al. 2023: TDPA with ||alpha v|| <= ||f_max||"
+
+    def _cap(self, vv, m):
+        if type(m) is tuple:
+            m0, m1, m2 = m
+            return math.sqrt((m0 * m0 + m1 * m1 + m2 * m2) / vv)
+        return math.sqrt(float(m @ m) / vv)
+
+
+class ReferenceDirection(PassivityController):
+    """Dissipation along the rendered force (Preusche et al. 2003), unlimited.
+
+    ``F = f fᵀ / fᵀf``, ``d = -α F v``, ``α = -E / (Ts vᵀFv)``. Unlimited, so when
+    ``f_ref·v > 0`` the dissipation can exceed ``f_ref`` and the command pulls the operator into
+    the wall (the paper's second failure). ``α = 0`` when ``f_ref = 0`` or ``v ⟂ f_ref``.
+    """
+
+    name = "reference-direction"
+    summary = "Preusche et al. 2003: d = -alpha F v along f_ref, unlimited"
+
+    def _k3(self, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
+        ff = f0 * f0 + f1 * f1 + f2 * f2
+        fv = f0 * v0 + f1 * v1 + f2 * v2
+        vv = v0 * v0 + v1 * v1 + v2 * v2
+        if ff <= VV_REST:
+            return f0, f1, f2, 0.0, 0.0, 0.0
+        p = fv / ff
+        vfv = fv * p
+        if vfv <= DIRECTION_EPS * vv or vfv <= VV_REST:
+            return f0, f1, f2, 0.0, 0.0, 0.0
+        a = -e / (self.ts * vfv)
+        s = 1.0 - a * p
+        return s * f0, s * f1, s * f2, self.ts * a * vfv, a, 0.0
+
+    def _kn(self, f, v, e, m):
+        ff = float(f @ f)
+        if ff <= VV_REST:
+            return f.copy(), 0.0, 0.0, 0.0
+        fv = float(f @ v)
+        p = fv / ff
+        vfv = fv * p
+        if vfv <= DIRECTION_EPS * float(v @ v) or vfv <= VV_REST:
+            return f.copy(), 0.0, 0.0, 0.0
+        a = -e / (self.ts * vfv)
+        return (1.0 - a * p) * f, self.ts * a * vfv, a, 0.0
+
+
+class Prioritized(PassivityController):
+    """The paper's prioritized PC, exactly as published (sections II-C and II-D).
+
+    High priority, along the reference: ``F = f fᵀ/fᵀf``, ``d_h = -α F v`` with
+    ``α = min(-E/(Ts vᵀFv), α_MAX)``, ``α_MAX = sqrt(fᵀf / vᵀFv)`` (so ``||α F v|| <= ||f||``).
+    Residual ``E_res = E + Ts α vᵀFv`` (the paper prints it without ``Ts`` and with the sign
+    flipped once; this is the energy balance). Low priority, on ``v_o = (I - F) v``:
+    ``d_o = -α_o v_o`` with ``α_o = min(-E_res/(Ts v_oᵀv_o), α_oMAX)``,
+    ``α_oMAX = min_i f_max_i / |v_o,i|`` (the paper's ratio, with the absolute value it needs
+    to be a bound).
+
+    Both bounds look at each stage on its own, not at the total command. When ``f_ref·v > 0`` the
+    first stage shrinks ``f_ref``, so the command stays in the box; when ``f_ref·v < 0`` (possible
+    once residual energy carries over, e.g. with the displacement observer) the first stage adds
+    to ``f_ref``, up to ``2·f_ref``, and the command can leave the box. ``prioritized-box``
+    closes that gap.
+    """
+
+    name = "prioritized"
+    summary = "the paper: dissipate along f_ref (|d|<=|f_ref|), residual on (I-F)v, per-axis bound"
+
+    def _k3(self, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
+        # Written out in floats, no sub-calls: this is the 5 kHz fast path.
+        ts = self.ts
+        ff = f0 * f0 + f1 * f1 + f2 * f2
+        vv = v0 * v0 + v1 * v1 + v2 * v2
+        a = diss = 0.0
+        c0, c1, c2 = f0, f1, f2
+        o0, o1, o2 = v0, v1, v2
+        if ff > VV_REST:
+            fv = f0 * v0 + f1 * v1 + f2 * v2
+            p = fv / ff
+            vfv = fv * p
+            if vfv > DIRECTION_EPS * vv and vfv > VV_REST:
+                a = -e / (ts * vfv)
+                amax = ff / abs(fv)  # the paper's alpha_MAX = sqrt(f'f / v'Fv)
+                if a > amax:
+                    a = amax
+                s = 1.0 - a * p
+                if s < 0.0:
+                    s = 0.0
+                c0, c1, c2 = s * f0, s * f1, s * f2
+                diss = ts * a * vfv
+                e += diss
+            o0, o1, o2 = v0 - p * f0, v1 - p * f1, v2 - p * f2
+        if e >= 0.0:
+            return c0, c1, c2, diss, a, 0.0
+        oo = o0 * o0 + o1 * o1 + o2 * o2
+        if oo <= DIRECTION_EPS * vv or oo <= VV_REST:
+            return c0, c1, c2, diss, a, 0.0
+        ao = -e / (ts * oo)
+        if o0 != 0.0 and ao * abs(o0) > m0:  # the paper's alpha_oMAX = min_i f_max_i/|v_o,i|
+            ao = m0 / abs(o0)
+        if o1 != 0.0 and ao * abs(o1) > m1:
+            ao = m1 / abs(o1)
+        if o2 != 0.0 and ao * abs(o2) > m2:
+            ao = m2 / abs(o2)
+        return c0 - ao * o0, c1 - ao * o1, c2 - ao * o2, diss + ts * ao * oo, a, ao
+
+    # ---------------------------------------------------------------- any n
+    def _kn(self, f, v, e, m):
+        ts = self.ts
+        ff = float(f @ f)
+        vv = float(v @ v)
+        a = 0.0
+        diss = 0.0
+        c = f.copy()
+        if ff > VV_REST:
+            fv = float(f @ v)
+            p = fv / ff
+            vfv = fv * p
+            if vfv > DIRECTION_EPS * vv and vfv > VV_REST:
+                a = min(-e / (ts * vfv), self._amax_high_n(ff, fv, p, f, m))
+                c = max(0.0, 1.0 - a * p) * f
+                diss = ts * a * vfv
+                e += diss
+            o = v - p * f
+        else:
+            o = v.copy()
+        ao = 0.0
+        if e < 0.0:
+            oo = float(o @ o)
+            if oo > DIRECTION_EPS * vv and oo > VV_REST:
+                ao = min(-e / (ts * oo), self._amax_low_n(c, o, m))
+                c = c - ao * o
+                diss += ts * ao * oo
+        return self._finish_n(c, m), diss, a, ao
+
+    def _amax_high_n(self, ff, fv, p, f, m):
+        return ff / abs(fv)
+
+    def _amax_low_n(self, c, o, m):
+        nz = o != 0.0
+        with np.errstate(over="ignore"):
+            return float(np.min(m[nz] / np.abs(o[nz]))) if nz.any() else _INF
+
+    def _finish_n(self, c, m):
+        return c
+
+
+class PrioritizedBox(Prioritized):
+    """Prioritized dissipation with exact per-axis bounds on the total command (ours).
+
+    Same two stages and priorities as the paper's method, but each damping bound is a ratio test
+    on the *total* command, so ``|f_cmd_i| <= f_max_i`` for every axis and ``f_ref·f_cmd >= 0``
+    (no pull) in every case, given a feasible reference ``|f_ref_i| <= f_max_i``.
+
+    Derivation. Let ``p = f·v / fᵀf`` so that ``F v = p f``.
+
+    *Stage 1* (along ``f``): ``d_h = -α p f`` gives ``c = (1 - α p) f``; it dissipates
+    ``Ts α vᵀFv`` with ``vᵀFv = p² fᵀf``.
+      - ``p > 0`` (the operator moves along the force): ``1 - α p`` must stay ``>= 0`` (no pull),
+        so ``α <= 1/p = fᵀf/|f·v|`` — the paper's ``α_MAX``; the command shrinks and stays
+        in the box.
+      - ``p < 0`` (moving against the force, which only asks for dissipation once residual
+        energy has carried over): the stage *amplifies* ``f`` by ``1 + α|p|``; the paper's bound
+        allows ``2 f``. The box needs ``(1 + α|p|)|f_i| <= f_max_i`` for each ``i``:
+        ``α <= min_i (f_max_i/|f_i| - 1)/|p|``.
+
+    *Stage 2* (on ``v_o = v - p f``, orthogonal to ``f``): ``f_cmd = c - α_o v_o`` dissipates
+    ``Ts α_o v_oᵀv_o`` and keeps ``f·f_cmd = (1 - α p) fᵀf >= 0``. Each axis needs
+    ``|c_i - α_o v_o,i| <= f_max_i``; as ``|c_i| <= f_max_i``, only the side ``v_o,i`` moves
+    towards binds: ``α_o <= (f_max_i + sign(v_o,i) c_i) / |v_o,i|``, minimised over ``i``.
+
+    Both bounds are ``>= 0`` whenever the reference is feasible. The command is finally clamped
+    to the box and the stage-1 scale to ``>= 0``, which changes nothing but rounding error.
+    """
+
+    name = "prioritized-box"
+    summary = "ours: prioritized, with exact ratio-test bounds on the total command (box, no pull)"
+
+    def _k3(self, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
+        ts = self.ts
+        ff = f0 * f0 + f1 * f1 + f2 * f2
+        vv = v0 * v0 + v1 * v1 + v2 * v2
+        a = diss = 0.0
+        c0, c1, c2 = f0, f1, f2
+        o0, o1, o2 = v0, v1, v2
+        if ff > VV_REST:
+            fv = f0 * v0 + f1 * v1 + f2 * v2
+            p = fv / ff
+            vfv = fv * p
+            if vfv > DIRECTION_EPS * vv and vfv > VV_REST:
+                a = -e / (ts * vfv)
+                if p > 0.0:  # shrinking f: no pull needs alpha <= 1/p
+                    if a * p > 1.0:
+                        a = 1.0 / p
+                else:  # amplifying f by (1 + alpha|p|): ratio test on each axis
+                    q = -p
+                    if f0 != 0.0 and (1.0 + a * q) * abs(f0) > m0:
+                        a = (m0 / abs(f0) - 1.0) / q
+                    if f1 != 0.0 and (1.0 + a * q) * abs(f1) > m1:
+                        a = (m1 / abs(f1) - 1.0) / q
+                    if f2 != 0.0 and (1.0 + a * q) * abs(f2) > m2:
+                        a = (m2 / abs(f2) - 1.0) / q
+                    if a < 0.0:
+                        a = 0.0
+                s = 1.0 - a * p
+                if s < 0.0:
+                    s = 0.0
+                c0, c1, c2 = s * f0, s * f1, s * f2
+                diss = ts * a * vfv
+                e += diss
+            o0, o1, o2 = v0 - p * f0, v1 - p * f1, v2 - p * f2
+        if e < 0.0:
+            oo = o0 * o0 + o1 * o1 + o2 * o2
+            if oo > DIRECTION_EPS * vv and oo > VV_REST:
+                ao = -e / (ts * oo)
+                # ratio test on the total command c - ao*o: the side o_i moves towards binds
+                if o0 > 0.0:
+                    if ao * o0 > m0 + c0:
+                        ao = (m0 + c0) / o0
+                elif o0 < 0.0 and -ao * o0 > m0 - c0:
+                    ao = (m0 - c0) / -o0
+                if o1 > 0.0:
+                    if ao * o1 > m1 + c1:
+                        ao = (m1 + c1) / o1
+                elif o1 < 0.0 and -ao * o1 > m1 - c1:
+                    ao = (m1 - c1) / -o1
+                if o2 > 0.0:
+                    if ao * o2 > m2 + c2:
+                        ao = (m2 + c2) / o2
+                elif o2 < 0.0 and -ao * o2 > m2 - c2:
+                    ao = (m2 - c2) / -o2
+                if ao < 0.0:
+                    ao = 0.0
+                c0 -= ao * o0
+                c1 -= ao * o1
+                c2 -= ao * o2
+                diss += ts * ao * oo
+            else:
+                ao = 0.0
+        else:
+            ao = 0.0
+        # clamp: changes nothing but rounding error
+        c0 = m0 if c0 > m0 else (-m0 if c0 < -m0 else c0)
+        c1 = m1 if c1 > m1 else (-m1 if c1 < -m1 else c1)
+        c2 = m2 if c2 > m2 else (-m2 if c2 < -m2 else c2)
+        return c0, c1, c2, diss, a, ao
+
+    def _amax_high_n(self, ff, fv, p, f, m):
+        if p > 0.0:
+            return 1.0 / p
+        nz = f != 0.0
+        if not nz.any():
+            return 0.0
+        with np.errstate(over="ignore"):
+            return max(0.0, float(np.min(m[nz] / np.abs(f[nz]) - 1.0)) / -p)
+
+    def _amax_low_n(self, c, o, m):
+        nz = o != 0.0
+        if not nz.any():
+            return _INF
+        room = m[nz] + np.sign(o[nz]) * c[nz]
+        with np.errstate(over="ignore"):
+            return max(0.0, float(np.min(room / np.abs(o[nz]))))
+
+    def _finish_n(self, c, m):
+        return np.clip(c, -m, m)

@@ -1,0 +1,107 @@
+"""Invariants of every PC, over random inputs in 1 to 7 dimensions (hypothesis)."""
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from pc_strategies import TS, ticks
+
+from haptic_gym.passivity import BUILTIN, make_controller, max_dissipation_no_pull
+
+CLOSED_FORMS = [n for n in BUILTIN if n != "qp"]
+PCS = {name: make_controller(name, ts=TS) for name in BUILTIN}
+
+
+def in_box(c, m, rel=0.0):
+    return bool(np.all(np.abs(c) <= m * (1.0 + rel)))
+
+
+def pulls(c, f, rel=1e-12):
+    if float(f @ f) <= 1e-30:  # no direction: the PCs treat it as f_ref = 0
+        return False
+    nf = float(np.linalg.norm(f))
+    return float(c @ f) < -rel * nf * (float(np.linalg.norm(c)) + nf)
+
+
+@pytest.mark.parametrize("name", BUILTIN)
+@given(tick=ticks())
+def test_energy_balance_and_bounds(name, tick):
+    """dissipated is exactly -Ts·d·v of the returned command, >= 0, <= demand; dampings >= 0."""
+    f, v, e, m = tick
+    r = PCS[name].dissipate(f, v, e, m)
+    d = r.f_cmd - f
+    true_diss = -TS * float(d @ v)
+    # rounding of f_cmd - f_ref is relative to |f_ref| and |f_cmd|, not to |d|
+    scale = TS * float((np.abs(f) + np.abs(r.f_cmd)) @ np.abs(v))
+    assert abs(r.dissipated - true_diss) <= 1e-9 * scale + 1e-300
+    assert r.energy_after == r.energy + r.dissipated
+    assert r.dissipated >= 0.0
+    assert r.dissipated <= -e * (1 + 1e-9)
+    assert r.alpha >= 0.0 and r.alpha_o >= 0.0
+    assert np.all(np.isfinite(r.f_cmd))
+
+
+@given(tick=ticks())
+def test_prioritized_box_never_leaves_box_nor_pulls(tick):
+    f, v, e, m = tick
+    r = PCS["prioritized-box"].dissipate(f, v, e, m)
+    assert in_box(r.f_cmd, m)  # exact, no tolerance
+    assert not pulls(r.f_cmd, f)
+
+
+@given(tick=ticks())
+def test_published_prioritized_stays_in_box_when_moving_along_the_force(tick):
+    f, v, e, m = tick
+    if float(f @ v) <= 0.0:
+        return
+    r = PCS["prioritized"].dissipate(f, v, e, m)
+    assert in_box(r.f_cmd, m, rel=1e-12)
+    assert not pulls(r.f_cmd, f)
+
+
+@pytest.mark.parametrize("name", CLOSED_FORMS)
+@given(tick=ticks(max_n=4))
+def test_qp_dissipates_at_least_any_feasible_closed_form(name, tick):
+    f, v, e, m = tick
+    r = PCS[name].dissipate(f, v, e, m)
+    if not in_box(r.f_cmd, m, rel=1e-12) or pulls(r.f_cmd, f):
+        return
+    q = PCS["qp"].dissipate(f, v, e, m)
+    assert q.dissipated >= r.dissipated * (1 - 1e-7) - 1e-15
+    assert in_box(q.f_cmd, m, rel=1e-12) and not pulls(q.f_cmd, f, rel=1e-9)
+
+
+@pytest.mark.parametrize("name", BUILTIN)
+@given(tick=ticks(n=3))
+def test_three_axis_fast_path_matches_general_path(name, tick):
+    """The float kernel (n = 3) and the numpy path compute the same command."""
+    f, v, e, m = tick
+    pc = PCS[name]
+    fast = pc.dissipate(f, v, e, m)
+    c, diss, a, ao = pc._kn(f, v, e, m)
+    tol = 1e-9 * (float(np.max(m)) + float(np.max(np.abs(fast.f_cmd))))
+    np.testing.assert_allclose(fast.f_cmd, c, rtol=0, atol=tol)
+    assert diss == pytest.approx(fast.dissipated, rel=1e-9, abs=1e-18)
+
+
+@given(tick=ticks(max_n=5))
+def test_no_pull_lp_matches_highs(tick):
+    from scipy.optimize import linprog
+
+    f, v, e, m = tick
+    best, c = max_dissipation_no_pull(f, v, m, TS)
+    sol = linprog(v, A_ub=-f[None, :], b_ub=[0.0], bounds=list(zip(-m, m, strict=True)))
+    assert sol.status == 0
+    ref = TS * (float(f @ v) - float(v @ sol.x))
+    assert best == pytest.approx(ref, rel=1e-7, abs=1e-12)
+    assert in_box(c, m, rel=1e-12) and not pulls(c, f, rel=1e-9)
+
+
+@pytest.mark.parametrize("name", BUILTIN)
+@given(tick=ticks(), scale=st.floats(0.0, 5.0))
+def test_no_demand_no_change(name, tick, scale):
+    """energy >= 0: the PC renders f_ref untouched."""
+    f, v, _, m = tick
+    r = PCS[name].dissipate(f, v, scale, m)
+    np.testing.assert_array_equal(r.f_cmd, f)
+    assert r.dissipated == 0.0
