@@ -78,7 +78,7 @@ def test_three_axis_fast_path_matches_general_path(name, tick):
     f, v, e, m = tick
     pc = PCS[name]
     fast = pc.dissipate(f, v, e, m)
-    c, diss, a, ao = pc._kn(f, v, e, m)
+    c, diss, _, _ = pc._kn(f, v, e, m)
     tol = 1e-9 * (float(np.max(m)) + float(np.max(np.abs(fast.f_cmd))))
     np.testing.assert_allclose(fast.f_cmd, c, rtol=0, atol=tol)
     assert diss == pytest.approx(fast.dissipated, rel=1e-9, abs=1e-18)
@@ -88,7 +88,7 @@ def test_three_axis_fast_path_matches_general_path(name, tick):
 def test_no_pull_lp_matches_highs(tick):
     from scipy.optimize import linprog
 
-    f, v, e, m = tick
+    f, v, _, m = tick
     best, c = max_dissipation_no_pull(f, v, m, TS)
     sol = linprog(v, A_ub=-f[None, :], b_ub=[0.0], bounds=list(zip(-m, m, strict=True)))
     assert sol.status == 0
