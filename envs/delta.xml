@@ -22,7 +22,7 @@
   <compiler angle="degree" autolimits="true"/>
   <option timestep="0.0001" integrator="Euler" solver="Newton" iterations="10" ls_iterations="10"
           tolerance="1e-10" jacobian="dense" gravity="0 0 -9.81">
-    <flag contact="disable" autoreset="disable"/>
+    <flag contact="disable" autoreset="disable" island="disable" eulerdamp="disable"/>
   </option>
   <size memory="1M"/>
 

@@ -54,9 +54,9 @@ if "MUJOCO_GL" not in os.environ and not (
 ):  # headless: EGL works with nothing extra on these machines (FACTS)
     os.environ["MUJOCO_GL"] = "egl"
 
-import mujoco  # noqa: E402
+import mujoco
 
-from haptic_gym.device.kinematics import DeltaKinematics  # noqa: E402
+from haptic_gym.device.kinematics import DeltaKinematics
 
 __all__ = ["HOME", "DeltaDevice", "load_model", "model_path"]
 
@@ -118,7 +118,10 @@ class DeltaDevice:
         self.qadr_slide = tuple(int(m.jnt_qposadr[j]) for j in sid)
         self.dadr_slide = tuple(int(m.jnt_dofadr[j]) for j in sid)
         self.qadr_elbow = tuple(
-            (int(m.jnt_qposadr[m.joint(f"elbow_{i}_a").id]), int(m.jnt_qposadr[m.joint(f"elbow_{i}_b").id]))
+            (
+                int(m.jnt_qposadr[m.joint(f"elbow_{i}_a").id]),
+                int(m.jnt_qposadr[m.joint(f"elbow_{i}_b").id]),
+            )
             for i in range(3)
         )
         self.jid_slide = tuple(sid)
