@@ -31,7 +31,7 @@ def _as_vector(name: str, x: object) -> np.ndarray:
     bad = ~np.isfinite(a)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
-        raise ValueError(f"{name} must be finite, got {name}[{i}] = {a[i]!r}")
+        raise ValueError(f"{name} must be finite, got {name}[{i}] = {float(a[i])!r}")
     return a
 
 
@@ -60,7 +60,7 @@ def check_inputs(
     low = m <= 0.0
     if low.any():
         i = int(np.flatnonzero(low)[0])
-        raise ValueError(f"f_max must be > 0 on every axis, got f_max[{i}] = {m[i]!r}")
+        raise ValueError(f"f_max must be > 0 on every axis, got f_max[{i}] = {float(m[i])!r}")
     return f, vv, e, m
 
 
