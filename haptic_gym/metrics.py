@@ -1,0 +1,184 @@
+"""Metrics: pure functions from a per-tick trace to numbers (definitions in docs/metrics.md).
+
+A trace is a dict of arrays, one row per 5 kHz tick, as recorded by
+:class:`haptic_gym.loop.HapticLoop` (see its ``TRACE_FIELDS``). Every function here reads only
+the keys it names, so small hand-made traces test them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+#: Commanded force along the wall normal below this (N) counts as pulling into the wall.
+PULL_TOL = 1e-9
+#: Excess torque below this share of the limit is rounding, not a violation.
+EXCESS_TOL = 1e-9
+
+
+def _ts(trace: Mapping) -> float:
+    return float(trace.get("ts", 2e-4))
+
+
+def limit_violation(trace: Mapping) -> dict[str, float]:
+    """Actuator-limit violations of the commanded torques.
+
+    Per joint and tick ``excess = max(0, |τ_cmd| - τ_max)``.
+
+    Returns:
+        ``violation_share`` (share of ticks with any excess), ``violation_peak`` (largest
+        ``excess/τ_max``), ``violation_impulse`` (``Σ excess·Ts`` over joints, N·m·s),
+        ``violation_impulse_j{1,2,3}`` per joint, ``ref_infeasible_share`` (ticks where the
+        reference itself had to be scaled into the box; counted apart).
+    """
+    tau = np.asarray(trace["tau_cmd"], dtype=float)
+    lim = np.asarray(trace["tau_max"], dtype=float)
+    excess = np.maximum(0.0, np.abs(tau) - lim)
+    excess[excess <= EXCESS_TOL * lim] = 0.0
+    n = max(len(tau), 1)
+    any_ex = excess.max(axis=1) > 0.0 if len(tau) else np.zeros(0, bool)
+    out = {
+        "violation_share": float(any_ex.sum() / n),
+        "violation_peak": float((excess / lim).max()) if len(tau) else 0.0,
+        "violation_impulse": float(excess.sum() * _ts(trace)),
+    }
+    for j in range(excess.shape[1] if excess.ndim == 2 else 0):
+        out[f"violation_impulse_j{j + 1}"] = float(excess[:, j].sum() * _ts(trace))
+    if "ref_scale" in trace:
+        out["ref_infeasible_share"] = float(np.mean(np.asarray(trace["ref_scale"]) < 1.0 - 1e-12))
+    return out
+
+
+def passivity(trace: Mapping) -> dict[str, float]:
+    """Observer and true port energy.
+
+    Returns:
+        ``energy_true_min`` (most negative true port energy, J, from the applied torques),
+        ``energy_true_final`` (J), ``energy_obs_min`` (J), ``residual_share`` (share of ticks
+        left with undissipated demand after the PC, ``energy_obs_after < 0``).
+    """
+    et = np.asarray(trace["energy_true"], dtype=float)
+    eo = np.asarray(trace["energy_obs"], dtype=float)
+    ea = np.asarray(trace["energy_obs_after"], dtype=float)
+    return {
+        "energy_true_min": float(min(0.0, et.min())) if len(et) else 0.0,
+        "energy_true_final": float(et[-1]) if len(et) else 0.0,
+        "energy_obs_min": float(min(0.0, eo.min())) if len(eo) else 0.0,
+        "residual_share": float(np.mean(ea < 0.0)) if len(ea) else 0.0,
+    }
+
+
+def _pull_force(trace: Mapping) -> np.ndarray:
+    """Commanded force along the wall normal (N): ``f_cmd_cart`` if recorded, else applied."""
+    if "f_cmd_cart" in trace:
+        return np.asarray(trace["f_cmd_cart"], dtype=float)[:, 2]
+    return np.asarray(trace["f_applied"], dtype=float)[:, 2]
+
+
+def transparency(trace: Mapping) -> dict[str, float]:
+    """How faithfully the wall is rendered while in contact.
+
+    Returns:
+        ``force_rms_error`` (RMS of ``‖f_applied - ref_scale·f_wall‖`` over contact ticks, N),
+        ``contact_force_mean`` (mean applied force along +z in contact, N),
+        ``inversion_share`` (share of contact ticks whose commanded normal force pulls,
+        ``< -PULL_TOL``), ``contact_losses`` (contact → no contact transitions after the first
+        contact), ``contact_share`` (share of ticks in contact).
+    """
+    c = np.asarray(trace["contact"], dtype=bool)
+    out = {"contact_share": float(c.mean()) if len(c) else 0.0}
+    if not c.any():
+        out.update(
+            force_rms_error=0.0, contact_force_mean=0.0, inversion_share=0.0, contact_losses=0.0
+        )
+        return out
+    fa = np.asarray(trace["f_applied"], dtype=float)
+    ref = np.asarray(trace["f_wall"], dtype=float) * np.asarray(trace["ref_scale"])[:, None]
+    err = np.linalg.norm(fa[c] - ref[c], axis=1)
+    pull = _pull_force(trace)[c] < -PULL_TOL
+    losses = int(np.sum(c[:-1] & ~c[1:]))
+    out.update(
+        force_rms_error=float(np.sqrt(np.mean(err**2))),
+        contact_force_mean=float(fa[c, 2].mean()),
+        inversion_share=float(pull.mean()),
+        contact_losses=float(losses),
+    )
+    return out
+
+
+def physical_limits(trace: Mapping) -> np.ndarray:
+    """Per-tick physical limit (J): the most a joint torque in the box could dissipate.
+
+    Computed in joint coordinates whatever the port: the dissipation of a command is
+    ``-Ts (τ - τ_ref)·q̇`` in both ports (``τ = Jᵀ f``, ``ẋ = J q̇``), so the joint-box closed form
+    ``Ts (τ_ref·q̇ + Σ τ_max_i |q̇_i|)``, capped at the demand, is exact for both.
+    """
+    ts = _ts(trace)
+    tau_ref = np.asarray(trace["tau_ref"], dtype=float)
+    qd = np.asarray(trace["qdot"], dtype=float)
+    lim = np.asarray(trace["tau_max"], dtype=float)
+    demand = np.maximum(0.0, -np.asarray(trace["energy_obs"], dtype=float))
+    best = ts * (np.einsum("ij,ij->i", tau_ref, qd) + np.einsum("ij,ij->i", lim, np.abs(qd)))
+    return np.minimum(demand, np.maximum(0.0, best))
+
+
+def dissipation(trace: Mapping) -> dict[str, float]:
+    """Dissipation against the demand and against the physical limit.
+
+    Returns:
+        ``dissipated_total`` (J), ``demand_total`` (J, Σ of per-tick demand),
+        ``dissipation_vs_demand`` and ``dissipation_vs_limit`` (ratios of sums; 1 when there
+        was nothing to dissipate), ``damping_mean`` (mean total damping over ticks with demand,
+        port units), ``amplifying_share`` (share of ticks with demand while ``f_ref·v < 0``: the
+        case where a reference-aligned stage adds to ``f_ref``).
+    """
+    d = np.asarray(trace["dissipated"], dtype=float)
+    demand = np.maximum(0.0, -np.asarray(trace["energy_obs"], dtype=float))
+    limit = physical_limits(trace)
+    act = demand > 0.0
+    fv = np.einsum("ij,ij->i", np.asarray(trace["f_ref"], float), np.asarray(trace["v"], float))
+    alpha = np.asarray(trace["alpha"], float) + np.asarray(trace["alpha_o"], float)
+    return {
+        "dissipated_total": float(d.sum()),
+        "demand_total": float(demand.sum()),
+        "dissipation_vs_demand": float(d.sum() / demand.sum()) if demand.sum() > 0 else 1.0,
+        "dissipation_vs_limit": float(d.sum() / limit.sum()) if limit.sum() > 0 else 1.0,
+        "damping_mean": float(alpha[act].mean()) if act.any() else 0.0,
+        "amplifying_share": float(np.mean(act & (fv < 0.0))) if len(d) else 0.0,
+    }
+
+
+def stability(trace: Mapping, settle: float = 0.2) -> dict[str, float]:
+    """Penetration and contact oscillation.
+
+    Args:
+        trace: The trace.
+        settle: Time after the first contact excluded from the oscillation measure (s).
+
+    Returns:
+        ``penetration_peak`` and ``penetration_rms`` (m, over contact ticks),
+        ``oscillation`` (standard deviation of the applied normal force over the ticks from
+        ``settle`` s after first contact to the end, N: 0 for a steady hold).
+    """
+    pen = np.asarray(trace["penetration"], dtype=float)
+    c = np.asarray(trace["contact"], dtype=bool)
+    if not c.any():
+        return {"penetration_peak": 0.0, "penetration_rms": 0.0, "oscillation": 0.0}
+    t = np.asarray(trace["t"], dtype=float)
+    t0 = t[np.argmax(c)] + settle
+    late = t >= t0
+    fz = np.asarray(trace["f_applied"], dtype=float)[:, 2]
+    return {
+        "penetration_peak": float(pen[c].max()),
+        "penetration_rms": float(np.sqrt(np.mean(pen[c] ** 2))),
+        "oscillation": float(fz[late].std()) if late.sum() > 1 else 0.0,
+    }
+
+
+def summarize(trace: Mapping) -> dict[str, float]:
+    """All metrics of one trace, as one flat dict of floats."""
+    out: dict[str, float] = {}
+    for fn in (limit_violation, passivity, transparency, dissipation, stability):
+        out.update(fn(trace))
+    return out
