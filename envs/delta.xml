@@ -37,7 +37,7 @@
     <default class="actuated">
       <!-- armature: motor rotor inertia reflected through the capstan (1.4e-5 kg m^2 x 10^2);
            damping: bearing + capstan viscous loss; range: mechanical stops -->
-      <joint type="hinge" axis="0 1 0" range="-50 95" armature="0.0014" damping="0.01"/>
+      <joint type="hinge" axis="0 1 0" range="-50 95" armature="0.0014" damping="0.005"/>
     </default>
     <default class="elbow">
       <joint type="hinge" damping="0.0001"/>

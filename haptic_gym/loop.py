@@ -249,7 +249,9 @@ class HapticLoop:
         self.diverged_reason = ""
         self._warn0 = int(np.sum(dev.data.warning.number))
         self.last_tau_cmd = (0.0, 0.0, 0.0)
-        self.last_f_applied = (0.0, 0.0, 0.0)
+        self.last_alpha = 0.0
+        self.last_alpha_o = 0.0
+        self.last_energy_after = 0.0
         self.last_x = self._x_prev
         self.last_xdot = (0.0, 0.0, 0.0)
         self.last_penetration = self.wall.height - r[2]
@@ -409,6 +411,7 @@ class HapticLoop:
         max_pen = -math.inf
         done = 0
         diverged = ""
+        res = None
         pen = zw - zp
         c0 = c1 = c2 = 0.0
         k0, k1, k2 = self.last_tau_cmd
@@ -500,7 +503,7 @@ class HapticLoop:
             b2 = -gla * (sq2 * (a20 * gc2 + a21 * gs2) + cq2 * a22)
             pen = zw - z
             contact = pen > 0.0
-            if cart or contact or tracing:
+            if cart or tracing:
                 # inverse of A by cofactors: J = A^-1 diag(b)
                 i00 = a11 * a22 - a12 * a21
                 i10 = a12 * a20 - a10 * a22
@@ -518,6 +521,16 @@ class HapticLoop:
                 j20 = i20 * b0
                 j21 = i21 * b1
                 j22 = i22 * b2
+                zd = j20 * w0 + j21 * w1 + j22 * w2
+            elif contact:
+                # joint port in contact: only the z row of A^-1 (cofactors of A's column 2)
+                i20 = a10 * a21 - a11 * a20
+                i21 = a01 * a20 - a00 * a21
+                i22 = a00 * a11 - a01 * a10
+                det = 1.0 / (a02 * i20 + a12 * i21 + a22 * i22)
+                j20 = i20 * det * b0
+                j21 = i21 * det * b1
+                j22 = i22 * det * b2
                 zd = j20 * w0 + j21 * w1 + j22 * w2
             # 4. wall
             fz = 0.0
@@ -750,6 +763,9 @@ class HapticLoop:
         self.last_tau_cmd = (k0, k1, k2)
         if done:
             self.last_x = (xp, yp, zp)
+            self.last_alpha = res.alpha
+            self.last_alpha_o = res.alpha_o
+            self.last_energy_after = res.energy + res.dissipated
         data.mocap_pos[dev.mocap_target] = (tx, ty, tz)
         if not diverged:
             warn = int(np.sum(data.warning.number))

@@ -20,9 +20,11 @@ upper-arm mass             0.08 kg     aluminium arm + capstan sector (assumptio
 forearm mass               0.04 kg     carbon rod pair + joints (assumption)
 platform + handle mass     0.07 kg     (assumption)
 rotor inertia (armature)   1.4e-3      1.4e-5 kg·m² rotor (3890/3863 CR catalogue class:
-                           kg·m²       3863 CR datasheet lists 120 g·cm²) × capstan 10²
-joint viscous damping      0.01        bearings + capstan (assumption; ~0.7 N·s/m at the
-                           N·m·s/rad   handle, small next to the hand's damping)
+                           kg·m²       3863 CR datasheet lists 120 g·cm²) × capstan 10²;
+                                       0.16 / 0.16 / 0.12 kg apparent mass at the handle
+joint viscous damping      0.005       bearings + capstan (assumption): 0.58 / 0.58 / 0.43
+                           N·m·s/rad   N·s/m along x / y / z at home, small next to the hand's
+                                       6.5 N·s/m and the 132 N·s/m an active wall needs
 joint range                -50..95°    mechanical stops (assumption)
 continuous motor torque    0.224 N·m   FAULHABER 3890 ... CR series rating (224 mNm; the
                                        smaller 3863 CR is rated 150-159 mNm)

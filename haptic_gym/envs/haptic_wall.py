@@ -1,0 +1,467 @@
+"""``HapticWall-v0``: an operator's hand on the Delta haptic device touching a stiff wall.
+
+See :class:`HapticWallEnv`; ``docs/env.md`` has the measurements behind the defaults.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from haptic_gym.device.actuators import TAU_MAX, Actuators
+from haptic_gym.device.model import DeltaDevice
+from haptic_gym.envs.hand import HandImpedance
+from haptic_gym.loop import DEFAULT_SUBSTEPS, LOOP_RATE, TS, HapticLoop
+from haptic_gym.world.wall import PAPER_DAMPING, PAPER_STIFFNESS, Wall
+
+__all__ = ["COST_TERMS", "DEFAULT_CONTROLLER", "REWARD_TERMS", "HapticWallEnv", "make_pc"]
+
+#: Default stabilizer (the paper's method with per-joint box limits).
+DEFAULT_CONTROLLER = "prioritized-box"
+#: Names of the reward terms, in the order they are summed (``info["reward_<name>"]``).
+REWARD_TERMS = ("violation", "energy", "inversion")
+#: Names of the safety costs (``info["cost_<name>"]``), summed into ``info["cost"]``.
+COST_TERMS = ("hand_force", "workspace", "divergence")
+REWARD_MODES = ("stress", "zero")
+
+
+def _has_display() -> bool:
+    import os
+
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def make_pc(controller: Any, observer: str = "displacement"):
+    """A passivity controller from a registry name, an instance or ``None`` (= ``"none"``).
+
+    Raises:
+        ValueError: For an unknown name (the message lists the known ones).
+    """
+    from haptic_gym.passivity import PassivityController, make_controller
+
+    if controller is None:
+        controller = "none"
+    if isinstance(controller, str):
+        return make_controller(controller, ts=TS, observer=observer)
+    if isinstance(controller, PassivityController) or (
+        hasattr(controller, "step") and hasattr(controller, "reset")
+    ):
+        return controller
+    raise ValueError(
+        "controller must be a registry name, a PassivityController instance or None, "
+        f"got {controller!r}"
+    )
+
+
+class HapticWallEnv(gym.Env):
+    """An operator holds a 3-DoF Delta haptic device and touches a stiff virtual wall.
+
+    The device (MuJoCo, three actuated base hinges, loops closed by equality constraints) runs
+    a 5 kHz haptic loop (:class:`haptic_gym.loop.HapticLoop`): encoders, velocity estimate,
+    closed-form FK and Jacobian, the wall force (``K = 20000 N/m``, ``b = 130 N·s/m``; with
+    ``active_wall=True`` the damping sign is flipped, as in the paper's experiments), the
+    passivity controller under test, saturation of the motors (FAULHABER 3890 CR through a
+    10:1 capstan: 2.24 N·m per joint), a zero-order hold and physics substeps. The operator's
+    hand is a mass-spring-damper (0.5 kg, 300 N/m, 6.5 N·s/m) pulling the handle towards a
+    hand target; the agent moves the target. Frames: base frame, ``z`` up, the device hangs
+    below the base, home at ``(0, 0, -0.15) m``, the wall at ``wall_height`` (default
+    ``-0.17 m``, 20 mm below home) pushing along ``+z``.
+
+    **Action space** ``Box(-1, 1, (3,), float32)``: the hand target's velocity as a fraction
+    of ``max_target_speed`` (default 1 m/s, so by default the action *is* the velocity in m/s),
+    held over one operator step (``1/operator_rate`` s, i.e. ``5000/operator_rate`` ticks).
+    Actions outside the box are clipped; a non-finite action or a wrong shape raises
+    ``ValueError``. The target is kept inside a workspace box (x, y in ±0.06 m,
+    z in ``[wall_height - 0.10, -0.11]`` m); the velocity is reduced so that it stays there.
+
+    | index | action | unit |
+    |---|---|---|
+    | 0 | target velocity x | ``max_target_speed`` (m/s by default) |
+    | 1 | target velocity y | ``max_target_speed`` |
+    | 2 | target velocity z | ``max_target_speed`` |
+
+    **Observation space** ``Box(float64, (13,))``, what an operator could perceive:
+
+    | index | observation | unit | bound |
+    |---|---|---|---|
+    | 0-2 | handle position x, y, z (encoders + FK, base frame) | m | ±0.5 |
+    | 3-5 | handle velocity (``J·q̇`` of the loop's estimate) | m/s | ±20 |
+    | 6-8 | force rendered on the operator, ``J⁻ᵀ τ_applied`` | N | ±500 |
+    | 9-11 | hand target position | m | ±0.5 |
+    | 12 | contact flag (handle below the wall surface) | 0/1 | [0, 1] |
+
+    Values are clipped to the bounds (only a diverging run reaches them).
+
+    **Reward** (``reward_mode="stress"``, for adversaries that look for motions that break the
+    stabilizer), summed over the step's ticks, every term also in ``info["reward_<term>"]``
+    and ``reward == info["reward_violation"] + info["reward_energy"] +
+    info["reward_inversion"]`` exactly:
+
+    * ``violation``: ``w · mean over ticks of Σ_j max(0, |τ_cmd,j| - τ_max,j) / τ_max,j``
+      (commanded torque beyond the motors' limits, dimensionless);
+    * ``energy``: ``w · 1000 · max(0, E_true(start) - E_true(end))``, the energy (mJ) the true
+      port generated this step (from the applied torques and the true joint displacement);
+    * ``inversion``: ``w · share of ticks`` in contact whose commanded force pulls into the
+      wall.
+
+    Weights ``w`` come from ``reward_weights`` (default 1 each). ``reward_mode="zero"`` gives 0
+    (terms still reported, all 0).
+
+    **Costs** (Safety-Gymnasium convention, ``info["cost"]`` their sum): ``cost_hand_force``,
+    ``max(0, |F_hand| - hand_force_limit) · dt`` (N·s; the operator pushing harder than a
+    person would, sampled at the operator rate); ``cost_workspace``, ``dt`` when the target
+    velocity had to be cut at the workspace box (s); ``cost_divergence``, 1 on the step that
+    diverged.
+
+    **Episode end**: ``truncated`` after ``episode_seconds``; ``terminated`` only on divergence
+    (a non-finite state, the device leaving its workspace, or any MuJoCo warning):
+    ``info["diverged"] = True`` with ``info["diverged_reason"]``; never a crash or a silent
+    reset.
+
+    **Info** (every step): ``t`` (s), ``diverged``, ``energy_true`` (J, true port energy since
+    reset, >= 0 while passive), ``energy_obs`` (J, the controller's observer), ``dissipated``
+    (J, PC's predictions this step), ``penetration`` (m, last tick), ``max_penetration`` (m,
+    this step, -inf without contact), ``contact_ticks``, ``violation_ticks``,
+    ``inversion_ticks``, ``scaled_ticks`` (reference scaled into the box), ``hand_force``
+    (N, 3), the reward terms and costs. With ``record_trace=True`` (or
+    :class:`haptic_gym.wrappers.TraceRecorder`) ``env.unwrapped.loop.trace`` is the per-tick
+    trace (keys in :data:`haptic_gym.loop.TRACE_FIELDS`).
+
+    Args:
+        controller: Passivity controller: a name of ``haptic_gym.passivity.list_controllers()``,
+            ``"package.module:Class"``, an instance, or ``None`` (= ``"none"``).
+        observer: ``"displacement"`` (default, sampled-data exact) or ``"power"``; used when
+            ``controller`` is a name.
+        port: ``"joint"`` (default: exact per-actuator limits) or ``"cartesian"``.
+        active_wall: Flip the wall damping's sign (the paper's destabilizing wall).
+        wall_height: Wall surface height (m, base frame).
+        wall_stiffness: ``K`` (N/m).
+        wall_damping: ``b`` (N·s/m), >= 0 (the sign is set by ``active_wall``).
+        wall_unilateral: The wall never pulls (force clamped at 0).
+        tau_max: Nominal joint torque limits (N·m), one number or three.
+        torque_scale: Per-joint factor on ``tau_max`` (the paper's Experiment 2:
+            ``(1, 1/3, 1)``).
+        operator_rate: Operator (agent) rate (Hz); must divide 5000 Hz exactly.
+        episode_seconds: Episode length (s); must be a whole number of operator steps.
+        max_target_speed: Hand-target speed per unit action (m/s).
+        hand: :class:`HandImpedance` or a dict of its fields (mass kg, stiffness N/m,
+            damping N·s/m).
+        hand_force_limit: Hand force above which ``cost_hand_force`` accrues (N).
+        start_position: Handle start (m); ``None`` = home ``(0, 0, -0.15)``.
+        reset_noise: Half-width of the uniform noise added to the start position (m), drawn
+            from ``self.np_random``; the target starts on the handle.
+        substeps: Physics substeps per 0.2 ms tick.
+        encoder_resolution: Encoder quantum at the joint (rad), ``None`` = exact.
+        velocity_cutoff: Low-pass cut-off on the velocity estimate (Hz), ``None`` = off.
+        reward_mode: ``"stress"`` or ``"zero"``.
+        reward_weights: Weights of the reward terms (dict, missing = 1).
+        record_trace: Record the per-tick trace of every episode.
+        gravity_balanced: Device links gravity-compensated (default) or not.
+        render_mode: ``None``, ``"rgb_array"`` (``mujoco.Renderer``, headless via EGL) or
+            ``"human"`` (``mujoco.viewer``, needs a display).
+        width, height: Image size for ``"rgb_array"`` (pixels).
+    """
+
+    # "human" needs a display (mujoco.viewer/GLFW aborts the process without one), so it is
+    # only offered where one exists.
+    metadata: ClassVar[dict[str, Any]] = {
+        "render_modes": (["human", "rgb_array"] if _has_display() else ["rgb_array"]),
+        "render_fps": 50,
+    }
+
+    def __init__(
+        self,
+        controller: Any = DEFAULT_CONTROLLER,
+        observer: str = "displacement",
+        port: str = "joint",
+        active_wall: bool = False,
+        wall_height: float = -0.17,
+        wall_stiffness: float = PAPER_STIFFNESS,
+        wall_damping: float = PAPER_DAMPING,
+        wall_unilateral: bool = True,
+        tau_max: float | Sequence[float] = TAU_MAX,
+        torque_scale: float | Sequence[float] = 1.0,
+        operator_rate: float = 250.0,
+        episode_seconds: float = 4.0,
+        max_target_speed: float = 1.0,
+        hand: HandImpedance | dict | None = None,
+        hand_force_limit: float = 40.0,
+        start_position: Sequence[float] | None = None,
+        reset_noise: float = 0.002,
+        substeps: int = DEFAULT_SUBSTEPS,
+        encoder_resolution: float | None = None,
+        velocity_cutoff: float | None = None,
+        reward_mode: str = "stress",
+        reward_weights: dict[str, float] | None = None,
+        record_trace: bool = False,
+        gravity_balanced: bool = True,
+        render_mode: str | None = None,
+        width: int = 480,
+        height: int = 480,
+    ) -> None:
+        super().__init__()
+        ratio = LOOP_RATE / float(operator_rate) if operator_rate and operator_rate > 0 else 0.0
+        if not (math.isfinite(ratio) and ratio >= 1.0 and abs(ratio - round(ratio)) < 1e-9):
+            raise ValueError(
+                f"operator_rate must divide the {LOOP_RATE} Hz loop rate exactly (e.g. 50, 100, "
+                f"125, 200, 250, 500, 1000 Hz), got {operator_rate!r} Hz"
+            )
+        self.ticks_per_step = round(ratio)
+        self.operator_rate = LOOP_RATE / self.ticks_per_step
+        self.dt = self.ticks_per_step * TS
+        n_steps = episode_seconds / self.dt
+        if not (math.isfinite(n_steps) and n_steps >= 1 and abs(n_steps - round(n_steps)) < 1e-6):
+            raise ValueError(
+                f"episode_seconds must be a positive whole number of operator steps of "
+                f"{self.dt} s, got {episode_seconds!r} s"
+            )
+        self.max_steps = round(n_steps)
+        self.episode_seconds = self.max_steps * self.dt
+        if reward_mode not in REWARD_MODES:
+            raise ValueError(f"reward_mode must be one of {REWARD_MODES}, got {reward_mode!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be None or one of {self.metadata['render_modes']}, got "
+                f"{render_mode!r}" + ("" if _has_display() else " ('human' needs a display)")
+            )
+        if not (math.isfinite(max_target_speed) and max_target_speed > 0):
+            raise ValueError(f"max_target_speed must be > 0 m/s, got {max_target_speed!r}")
+        if not (math.isfinite(reset_noise) and reset_noise >= 0):
+            raise ValueError(f"reset_noise must be >= 0 m, got {reset_noise!r}")
+        weights = {k: 1.0 for k in REWARD_TERMS}
+        for k, v in (reward_weights or {}).items():
+            if k not in weights:
+                raise ValueError(f"unknown reward term {k!r}; terms are {REWARD_TERMS}")
+            weights[k] = float(v)
+        self.reward_mode = reward_mode
+        self.reward_weights = weights
+        if isinstance(hand, dict):
+            hand = HandImpedance(**hand)
+        self.observer = observer
+        self.max_target_speed = float(max_target_speed)
+        self.hand_force_limit = float(hand_force_limit)
+        self.reset_noise = float(reset_noise)
+        self.record_trace = bool(record_trace)
+        self.render_mode = render_mode
+        self.width, self.height = int(width), int(height)
+
+        wall = Wall(
+            height=wall_height,
+            stiffness=wall_stiffness,
+            damping=wall_damping,
+            active=active_wall,
+            unilateral=wall_unilateral,
+        )
+        device = DeltaDevice(gravity_balanced=gravity_balanced)
+        self.loop = HapticLoop(
+            make_pc(controller, observer),
+            device=device,
+            wall=wall,
+            hand=hand,
+            actuators=Actuators(tau_max, torque_scale),
+            port=port,
+            substeps=substeps,
+            encoder_resolution=encoder_resolution,
+            velocity_cutoff=velocity_cutoff,
+        )
+        home = device.home
+        self.start_position = (
+            tuple(float(v) for v in start_position) if start_position is not None else home
+        )
+        device.kin.ik(*self.start_position)  # raises KinematicsError when unreachable
+        self.target_low = np.array([-0.06, -0.06, wall.height - 0.10])
+        self.target_high = np.array([0.06, 0.06, -0.11])
+
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
+        hi = np.array([0.5] * 3 + [20.0] * 3 + [500.0] * 3 + [0.5] * 3 + [1.0])
+        lo = -hi
+        lo[12] = 0.0
+        self.observation_space = spaces.Box(lo, hi, dtype=np.float64)
+        self._obs_low, self._obs_high = lo, hi
+        self._steps = 0
+        self._last_obs = np.zeros(13)
+        self._renderer = None
+        self._viewer = None
+
+    # ------------------------------------------------------------------ controller
+    @property
+    def controller(self):
+        """The passivity controller in the loop."""
+        return self.loop.pc
+
+    def set_controller(self, controller: Any, observer: str | None = None) -> None:
+        """Swap the passivity controller (name, instance or ``None``); effective at reset."""
+        self.loop.set_controller(make_pc(controller, observer or self.observer))
+
+    # ------------------------------------------------------------------ gym API
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode.
+
+        Options:
+            ``start_position`` (m, 3): handle start, overrides the constructor's;
+            ``target`` (m, 3): initial hand target (default: the handle);
+            ``reset_noise`` (m): overrides the constructor's for this reset.
+        """
+        super().reset(seed=seed)
+        options = options or {}
+        start = np.asarray(options.get("start_position", self.start_position), dtype=np.float64)
+        noise = float(options.get("reset_noise", self.reset_noise))
+        if noise > 0.0:
+            start = start + self.np_random.uniform(-noise, noise, 3)
+        target = options.get("target")
+        target = start if target is None else np.asarray(target, dtype=np.float64)
+        if start.shape != (3,) or target.shape != (3,):
+            raise ValueError("start_position and target must have 3 entries (m)")
+        target = np.clip(target, self.target_low, self.target_high)
+        self.loop.reset(tuple(start.tolist()), tuple(target.tolist()))
+        if self.record_trace:
+            self.loop.enable_trace(self.max_steps * self.ticks_per_step)
+        self._steps = 0
+        obs = self._observation()
+        info = {"t": 0.0, "diverged": False, "energy_true": 0.0, "energy_obs": self.loop.pc.energy}
+        if self.render_mode == "human":
+            self.render()
+        return obs, info
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Hold the target velocity ``action · max_target_speed`` for one operator step."""
+        try:
+            a = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"action must be 3 numbers, got {action!r}") from exc
+        if a.shape != (3,):
+            raise ValueError(f"action must have shape (3,), got shape {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action must be finite, got {a.tolist()}")
+        loop = self.loop
+        if loop.diverged:
+            raise RuntimeError("the episode diverged (terminated=True was returned); call reset()")
+        a = np.clip(a, -1.0, 1.0)
+        v = a * self.max_target_speed
+        tgt = np.array(loop.target)
+        end = np.clip(tgt + v * self.dt, self.target_low, self.target_high)
+        v_ok = (end - tgt) / self.dt
+        clipped = bool(np.any(np.abs(v_ok - v) > 1e-12))
+        loop.set_target_velocity(tuple(v_ok.tolist()))
+        e0 = loop.energy_true
+        loop.run(self.ticks_per_step)
+        self._steps += 1
+        n = max(loop.run_ticks, 1)
+        diverged = loop.diverged
+
+        # reward terms (fixed order, summed exactly as reported)
+        w = self.reward_weights
+        if self.reward_mode == "stress":
+            r_v = w["violation"] * (loop.run_excess / (n * TS))
+            gen = e0 - loop.energy_true
+            r_e = w["energy"] * 1000.0 * (gen if gen > 0.0 and math.isfinite(gen) else 0.0)
+            r_i = w["inversion"] * (loop.run_inversion_ticks / n)
+        else:
+            r_v = r_e = r_i = 0.0
+        reward = r_v + r_e + r_i
+
+        f_hand = self._hand_force()
+        fmag = float(np.linalg.norm(f_hand)) if np.all(np.isfinite(f_hand)) else 0.0
+        c_hand = max(0.0, fmag - self.hand_force_limit) * self.dt
+        c_ws = self.dt if clipped else 0.0
+        c_div = 1.0 if diverged else 0.0
+        cost = c_hand + c_ws + c_div
+
+        obs = self._observation()
+        terminated = diverged
+        truncated = (not terminated) and self._steps >= self.max_steps
+        info = {
+            "t": loop.tick * TS,
+            "diverged": diverged,
+            "diverged_reason": loop.diverged_reason,
+            "energy_true": loop.energy_true,
+            "energy_obs": loop.pc.energy,
+            "dissipated": loop.run_dissipated,
+            "penetration": loop.last_penetration,
+            "max_penetration": loop.run_max_penetration,
+            "contact_ticks": loop.run_contact_ticks,
+            "violation_ticks": loop.run_violation_ticks,
+            "inversion_ticks": loop.run_inversion_ticks,
+            "scaled_ticks": loop.run_scaled_ticks,
+            "hand_force": f_hand,
+            "reward_violation": r_v,
+            "reward_energy": r_e,
+            "reward_inversion": r_i,
+            "cost_hand_force": c_hand,
+            "cost_workspace": c_ws,
+            "cost_divergence": c_div,
+            "cost": cost,
+        }
+        if self.render_mode == "human":
+            self.render()
+        return obs, float(reward), terminated, truncated, info
+
+    # ------------------------------------------------------------------ helpers
+    def _observation(self) -> np.ndarray:
+        loop = self.loop
+        x, xdot, f = loop.device_state()
+        obs = np.empty(13)
+        obs[0:3] = x
+        obs[3:6] = xdot
+        obs[6:9] = f
+        obs[9:12] = loop.target
+        obs[12] = 1.0 if loop.last_penetration > 0.0 else 0.0
+        if not np.all(np.isfinite(obs)):
+            return self._last_obs.copy()
+        np.clip(obs, self._obs_low, self._obs_high, out=obs)
+        self._last_obs = obs
+        return obs.copy()
+
+    def _hand_force(self) -> np.ndarray:
+        """Force of the hand on the handle (N) from MuJoCo's true handle state."""
+        dev, loop = self.loop.device, self.loop
+        d = dev.data
+        x = np.array(dev.home) + d.qpos[list(dev.qadr_slide)]
+        xdot = d.qvel[list(dev.dadr_slide)]
+        h = loop.hand
+        return h.stiffness * (np.array(loop.target) - x) + h.damping * (
+            np.array(loop.target_velocity) - xdot
+        )
+
+    # ------------------------------------------------------------------ rendering
+    def render(self) -> np.ndarray | None:
+        """An RGB frame (``"rgb_array"``, uint8 H×W×3) or a viewer sync (``"human"``)."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode=...")
+            return None
+        import mujoco
+
+        dev = self.loop.device
+        if self.render_mode == "rgb_array":
+            if self._renderer is None:
+                self._renderer = mujoco.Renderer(dev.model, self.height, self.width)
+            self._renderer.update_scene(dev.data, camera="front")
+            return self._renderer.render()
+        if self._viewer is None:
+            import mujoco.viewer
+
+            self._viewer = mujoco.viewer.launch_passive(dev.model, dev.data)
+        self._viewer.sync()
+        return None
+
+    def close(self) -> None:
+        """Release the renderer / viewer (safe to call twice)."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        state["_viewer"] = None
+        return state
