@@ -127,9 +127,11 @@ def dissipation(trace: Mapping) -> dict[str, float]:
     """Dissipation against the demand and against the physical limit.
 
     Returns:
-        ``dissipated_total`` (J), ``demand_total`` (J, Σ of per-tick demand),
-        ``dissipation_vs_demand`` and ``dissipation_vs_limit`` (ratios of sums; 1 when there
-        was nothing to dissipate), ``damping_mean`` (mean total damping over ticks with demand,
+        ``dissipated_total`` (J), ``dissipation_vs_demand`` (mean over ticks with demand of
+        ``min(1, dissipated/demand)``; a carried demand counts on every tick it is carried),
+        ``dissipation_vs_limit`` (mean over ticks with a physical limit > 0 of
+        ``dissipated/limit``; above 1 only by leaving the box; 1 when nothing was asked),
+        ``damping_mean`` (mean total damping over ticks with demand,
         port units), ``amplifying_share`` (share of ticks with demand while ``f_ref·v < 0``: the
         case where a reference-aligned stage adds to ``f_ref``).
     """
@@ -139,11 +141,14 @@ def dissipation(trace: Mapping) -> dict[str, float]:
     act = demand > 0.0
     fv = np.einsum("ij,ij->i", np.asarray(trace["f_ref"], float), np.asarray(trace["v"], float))
     alpha = np.asarray(trace["alpha"], float) + np.asarray(trace["alpha_o"], float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        vs_demand = np.minimum(1.0, d[act] / demand[act]) if act.any() else np.ones(1)
+        has_lim = limit > 0.0
+        vs_limit = d[has_lim] / limit[has_lim] if has_lim.any() else np.ones(1)
     return {
         "dissipated_total": float(d.sum()),
-        "demand_total": float(demand.sum()),
-        "dissipation_vs_demand": float(d.sum() / demand.sum()) if demand.sum() > 0 else 1.0,
-        "dissipation_vs_limit": float(d.sum() / limit.sum()) if limit.sum() > 0 else 1.0,
+        "dissipation_vs_demand": float(vs_demand.mean()),
+        "dissipation_vs_limit": float(vs_limit.mean()),
         "damping_mean": float(alpha[act].mean()) if act.any() else 0.0,
         "amplifying_share": float(np.mean(act & (fv < 0.0))) if len(d) else 0.0,
     }

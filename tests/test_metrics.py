@@ -79,11 +79,12 @@ def test_transparency():
 
 
 def test_dissipation():
-    """Demand 1 + 2 mJ, dissipated 2 mJ -> 2/3. Limits (τ_ref = 0): tick 1 Ts·1·10 = 2 mJ
-    capped at 1 mJ; tick 2 Ts·0.5·10 = 1 mJ -> 2 mJ in all, ratio 1. Mean damping over the two
-    active ticks (4 + 3)/2; tick 2 has f_ref·v < 0 with demand: 1 of 4."""
+    """Demands 1 and 2 mJ, 1 mJ dissipated on each: per-tick ratios 1 and 1/2, mean 3/4.
+    Limits (τ_ref = 0): tick 1 Ts·1·10 = 2 mJ capped at the 1 mJ demand; tick 2 Ts·0.5·10 =
+    1 mJ: ratios 1 and 1. Mean damping over the two active ticks (4 + 3)/2; tick 2 has
+    f_ref·v < 0 with demand: 1 of 4."""
     m = metrics.dissipation(trace4())
-    assert m["dissipation_vs_demand"] == pytest.approx(2 / 3)
+    assert m["dissipation_vs_demand"] == pytest.approx(0.75)
     np.testing.assert_allclose(metrics.physical_limits(trace4()), [0, 1e-3, 1e-3, 0])
     assert m["dissipation_vs_limit"] == pytest.approx(1.0)
     assert m["damping_mean"] == pytest.approx(3.5)
