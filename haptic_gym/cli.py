@@ -18,6 +18,56 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run(args: argparse.Namespace) -> int:
+    """One scenario episode: metrics table (or JSON) and an optional figure."""
+    import json
+
+    from haptic_gym.metrics import summarize
+    from haptic_gym.scenarios import run_scenario
+
+    try:
+        trace, info = run_scenario(
+            args.controller,
+            args.scenario,
+            seed=args.seed,
+            device=args.device,
+            duration=args.duration,
+            observer=args.observer,
+            progress=not args.json,
+            port=args.port,
+        )
+    except ValueError as exc:
+        print(f"haptic-gym run: error: {exc}", file=sys.stderr)
+        return 2
+    m = summarize(trace)
+    m["diverged"] = float(bool(info.get("diverged", False)))
+    if args.json:
+        print(
+            json.dumps(
+                {
+                    "controller": args.controller,
+                    "scenario": args.scenario,
+                    "seed": args.seed,
+                    "metrics": m,
+                },
+                indent=2,
+            )
+        )
+    else:
+        print(f"{args.controller} on {args.scenario} (seed {args.seed}, {len(trace['t'])} ticks)")
+        print("| metric | value |\n|---|---:|")
+        for k, v in m.items():
+            print(f"| {k} | {v:.6g} |")
+        if info.get("diverged"):
+            print(f"diverged: {info.get('diverged_reason', '')}")
+    if args.plot:
+        from haptic_gym.plots import plot_episode
+
+        path = plot_episode(trace, args.plot, f"{args.controller} — {args.scenario}")
+        print(f"figure: {path}", file=sys.stderr)
+    return 0
+
+
 def _main_job(args: argparse.Namespace) -> int:
     """The README's main command: the most complete evaluation that exists."""
     from haptic_gym.bench import bench_controllers
@@ -36,6 +86,17 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--seconds", type=float, default=2.0, help="simulated seconds per env run")
     b.add_argument("--seed", type=int, default=0)
     b.set_defaults(func=_bench)
+    r = sub.add_parser("run", help="run one scenario episode and print its metrics")
+    r.add_argument("--controller", default="prioritized-box", help="PC name or pkg.mod:Class")
+    r.add_argument("--scenario", default="approach-hold")
+    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--device", default=None, help="device setting (default: the scenario's)")
+    r.add_argument("--duration", type=float, default=None, help="episode length (s)")
+    r.add_argument("--observer", default="displacement", choices=["displacement", "power"])
+    r.add_argument("--port", default="joint", choices=["joint", "cartesian"])
+    r.add_argument("--plot", default=None, help="write a figure in the paper's layout here")
+    r.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    r.set_defaults(func=_run)
     m = sub.add_parser("main", help="the main job (what ./dev.sh main runs)")
     m.set_defaults(func=_main_job)
     return p

@@ -1,0 +1,100 @@
+"""Figures in the paper's layout (matplotlib, headless)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_episode(trace: Mapping, path: str | Path, title: str = "") -> Path:
+    """One episode in the paper's layout; returns the written path (PNG or PDF by suffix).
+
+    Rows: joint velocities; norm of the commanded torques against the norm limit; each joint's
+    commanded (solid) and applied (dotted) torque against its own limit (dashed); rendered and
+    reference force along the wall normal; the low-priority (orthogonal) damping; the
+    high-priority / total damping.
+    """
+    plt = _plt()
+    t = np.asarray(trace["t"])
+    fig, ax = plt.subplots(6, 1, figsize=(9, 12), sharex=True)
+    colors = ["tab:blue", "tab:orange", "tab:green"]
+    qd = np.asarray(trace["qdot"])
+    for j in range(3):
+        ax[0].plot(t, qd[:, j], color=colors[j], lw=0.8, label=f"$\\dot q_{j + 1}$")
+    ax[0].set_ylabel("joint velocity\n(rad/s)")
+    ax[0].legend(loc="upper right", ncol=3, fontsize=8)
+    tau = np.asarray(trace["tau_cmd"])
+    lim = np.asarray(trace["tau_max"])
+    ax[1].plot(t, np.linalg.norm(tau, axis=1), color="k", lw=0.8, label="‖τ_cmd‖")
+    ax[1].plot(t, np.linalg.norm(lim, axis=1), "r--", lw=1, label="‖τ_max‖")
+    ax[1].set_ylabel("torque norm\n(N·m)")
+    ax[1].legend(loc="upper right", fontsize=8)
+    app = np.asarray(trace["tau_applied"])
+    for j in range(3):
+        ax[2].plot(t, tau[:, j], color=colors[j], lw=0.8, label=f"τ_{j + 1}")
+        ax[2].plot(t, app[:, j], color=colors[j], lw=0.6, ls=":")
+        ax[2].plot(t, lim[:, j], color=colors[j], lw=1, ls="--")
+        ax[2].plot(t, -lim[:, j], color=colors[j], lw=1, ls="--")
+    ax[2].set_ylabel("joint torque\n(N·m)")
+    ax[2].legend(loc="upper right", ncol=3, fontsize=8)
+    fz_ref = np.asarray(trace["f_wall"])[:, 2] * np.asarray(trace["ref_scale"])
+    ax[3].plot(t, fz_ref, color="tab:gray", lw=1, label="reference $\\hat f_z$")
+    fc = trace.get("f_cmd_cart")
+    if fc is not None:
+        ax[3].plot(t, np.asarray(fc)[:, 2], color="tab:red", lw=0.8, label="commanded $f_z$")
+    ax[3].plot(
+        t, np.asarray(trace["f_applied"])[:, 2], color="k", lw=0.6, ls=":", label="applied $f_z$"
+    )
+    ax[3].axhline(0.0, color="k", lw=0.5)
+    ax[3].set_ylabel("normal force\n(N)")
+    ax[3].legend(loc="upper right", fontsize=8)
+    ax[4].plot(t, np.asarray(trace["alpha_o"]), color="tab:purple", lw=0.8)
+    ax[4].set_ylabel("orthogonal\ndamping α_o")
+    ax[5].plot(t, np.asarray(trace["alpha"]), color="tab:brown", lw=0.8)
+    ax[5].set_ylabel("damping α")
+    ax[5].set_xlabel("time (s)")
+    for a in ax[4:]:
+        a.set_yscale("symlog", linthresh=1.0)
+    if title:
+        ax[0].set_title(title)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_compare(traces: Mapping[str, Mapping], path: str | Path, title: str = "") -> Path:
+    """Normal force and joint-limit use of several controllers on the same scenario."""
+    plt = _plt()
+    fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    for name, tr in traces.items():
+        t = np.asarray(tr["t"])
+        ax[0].plot(t, np.asarray(tr["f_applied"])[:, 2], lw=0.8, label=name)
+        use = np.max(np.abs(np.asarray(tr["tau_cmd"])) / np.asarray(tr["tau_max"]), axis=1)
+        ax[1].plot(t, use, lw=0.8, label=name)
+    ax[0].set_ylabel("applied normal force (N)")
+    ax[1].axhline(1.0, color="r", ls="--", lw=1)
+    ax[1].set_ylabel("max_j |τ_cmd,j| / τ_max,j")
+    ax[1].set_xlabel("time (s)")
+    ax[0].legend(fontsize=8, ncol=2)
+    if title:
+        ax[0].set_title(title)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
