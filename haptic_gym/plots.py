@@ -20,7 +20,8 @@ def _plt():
 def plot_episode(trace: Mapping, path: str | Path, title: str = "") -> Path:
     """One episode in the paper's layout; returns the written path (PNG or PDF by suffix).
 
-    Rows: joint velocities; norm of the commanded torques against the norm limit; each joint's
+    Rows: joint velocities; norm of the PC's dissipation torque ``τ_cmd - τ_ref`` against the
+    norm limit ``‖τ_max‖`` (what the norm-limited PC bounds); each joint's
     commanded (solid) and applied (dotted) torque against its own limit (dashed); rendered and
     reference force along the wall normal; the low-priority (orthogonal) damping; the
     high-priority / total damping.
@@ -36,7 +37,8 @@ def plot_episode(trace: Mapping, path: str | Path, title: str = "") -> Path:
     ax[0].legend(loc="upper right", ncol=3, fontsize=8)
     tau = np.asarray(trace["tau_cmd"])
     lim = np.asarray(trace["tau_max"])
-    ax[1].plot(t, np.linalg.norm(tau, axis=1), color="k", lw=0.8, label="‖τ_cmd‖")
+    d = tau - np.asarray(trace["tau_ref"])
+    ax[1].plot(t, np.linalg.norm(d, axis=1), color="k", lw=0.8, label="‖τ_cmd - τ_ref‖ (PC)")
     ax[1].plot(t, np.linalg.norm(lim, axis=1), "r--", lw=1, label="‖τ_max‖")
     ax[1].set_ylabel("torque norm\n(N·m)")
     ax[1].legend(loc="upper right", fontsize=8)
