@@ -50,6 +50,30 @@ def limit_violation(trace: Mapping) -> dict[str, float]:
     return out
 
 
+def amplifying_violations(trace: Mapping) -> dict[str, float]:
+    """Limit violations on ticks where a reference-aligned stage amplifies ``f_ref``.
+
+    The published prioritized bound misses the case of demand carried over while
+    ``f_ref·v < 0`` (the stage then adds to ``f_ref``, up to ``2 f_ref``). This counts the
+    violating ticks that are of that kind.
+
+    Returns:
+        ``amplifying_violation_share`` (share of all ticks that violate a limit while
+        ``f_ref·v < 0`` with demand), ``amplifying_violation_fraction`` (their share of the
+        violating ticks; 0 without violations).
+    """
+    tau = np.asarray(trace["tau_cmd"], dtype=float)
+    lim = np.asarray(trace["tau_max"], dtype=float)
+    viol = (np.abs(tau) > lim * (1.0 + EXCESS_TOL)).any(axis=1)
+    fv = np.einsum("ij,ij->i", np.asarray(trace["f_ref"], float), np.asarray(trace["v"], float))
+    amp = viol & (fv < 0.0) & (np.asarray(trace["energy_obs"], float) < 0.0)
+    n = max(len(tau), 1)
+    return {
+        "amplifying_violation_share": float(amp.sum() / n),
+        "amplifying_violation_fraction": float(amp.sum() / viol.sum()) if viol.any() else 0.0,
+    }
+
+
 def passivity(trace: Mapping) -> dict[str, float]:
     """Observer and true port energy.
 
@@ -184,6 +208,13 @@ def stability(trace: Mapping, settle: float = 0.2) -> dict[str, float]:
 def summarize(trace: Mapping) -> dict[str, float]:
     """All metrics of one trace, as one flat dict of floats."""
     out: dict[str, float] = {}
-    for fn in (limit_violation, passivity, transparency, dissipation, stability):
+    for fn in (
+        limit_violation,
+        amplifying_violations,
+        passivity,
+        transparency,
+        dissipation,
+        stability,
+    ):
         out.update(fn(trace))
     return out

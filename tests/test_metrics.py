@@ -51,6 +51,14 @@ def test_limit_violation():
     assert m["ref_infeasible_share"] == 0.25
 
 
+def test_amplifying_violations():
+    """Violating ticks 1 and 2; tick 2 has f_ref·v = -1 < 0 with demand: 1 of 4 ticks, half of
+    the violations."""
+    m = metrics.amplifying_violations(trace4())
+    assert m["amplifying_violation_share"] == 0.25
+    assert m["amplifying_violation_fraction"] == 0.5
+
+
 def test_passivity():
     """min true -3 mJ, final -2 mJ, min observed -2 mJ, residual left on 1 of 4 ticks."""
     m = metrics.passivity(trace4())
