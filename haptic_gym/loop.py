@@ -9,7 +9,10 @@ One tick (``Ts = 0.2 ms``), in order:
 3. closed-form FK and the Jacobian pieces (:func:`haptic_gym.device.kinematics.fk_jac`);
 4. wall force along ``+z`` (:class:`haptic_gym.world.wall.Wall`; ``K``, ``±b``, unilateral);
 5. map to the controller's port: joint (``f_ref = Jᵀ f``, ``v = q̇``, ``f_max = τ_max``) or
-   Cartesian (``f_ref = f``, ``v = J q̇``, ``f_max = |J⁻ᵀ τ_max|``);
+   Cartesian (``f_ref = f``, ``v = J q̇``, ``f_max = |J⁻ᵀ| τ_max``, entry-wise absolute
+   value of the matrix: the largest ``|f_j|`` any torque inside the box renders; the vector
+   form ``|J⁻ᵀ τ_max|`` is 0 along x and y at the symmetric home pose, where equal torques
+   render a purely vertical force, and a PC cannot take a zero limit);
 6. scale ``f_ref`` along its own direction into the actuator box (the paper's feasible
    reference; the unscaled wall force is kept in the trace);
 7. ``pc.step(f_ref, v, f_max, dx, f_held)``: the displacement observer charges the torque
@@ -74,6 +77,7 @@ TRACE_FIELDS: tuple[tuple[str, int, str, str], ...] = (
     ("tau_applied", 3, "N·m", "torques the motors applied (after saturation), held this tick"),
     ("tau_max", 3, "N·m", "effective per-joint limits"),
     ("f_applied", 3, "N", "Cartesian force the applied torques render, J^-T tau_applied"),
+    ("f_cmd_cart", 3, "N", "Cartesian force the commanded torques would render, J^-T tau_cmd"),
     ("energy_obs", 1, "J", "observer energy before the PC (res.energy)"),
     ("energy_obs_after", 1, "J", "observer energy after the PC's predicted dissipation"),
     ("dissipated", 1, "J", "dissipation the PC predicts for this tick"),
@@ -89,6 +93,37 @@ for _name, _w, _u, _d in TRACE_FIELDS:
     _col += _w
 TRACE_WIDTH = _col
 del _col, _name, _w, _u, _d
+
+
+class _MemoryviewOf:
+    """Pickle stand-in for a memoryview: the exporting object, re-viewed on unpickling."""
+
+    def __init__(self, obj: object) -> None:
+        self.obj = obj
+
+
+def _picklable(pc: object) -> object:
+    """A controller whose memoryview attributes (fast item writes) are made picklable.
+
+    Memoryviews cannot be pickled; the object they view (pickled in the same stream, so its
+    identity is kept) is stored instead and viewed again by :func:`_unpicklable`.
+    """
+    d = getattr(pc, "__dict__", None)
+    if not d or not any(isinstance(v, memoryview) for v in d.values()):
+        return pc
+    attrs = {k: (_MemoryviewOf(v.obj) if isinstance(v, memoryview) else v) for k, v in d.items()}
+    return ("__haptic_gym_pc__", type(pc), attrs)
+
+
+def _unpicklable(pc: object) -> object:
+    if not (isinstance(pc, tuple) and len(pc) == 3 and pc[0] == "__haptic_gym_pc__"):
+        return pc
+    _tag, cls, attrs = pc
+    obj = cls.__new__(cls)
+    obj.__dict__.update(
+        {k: (memoryview(v.obj) if isinstance(v, _MemoryviewOf) else v) for k, v in attrs.items()}
+    )
+    return obj
 
 
 class HapticLoop:
@@ -200,9 +235,11 @@ class HapticLoop:
         for k in list(state):
             if isinstance(state[k], memoryview):
                 del state[k]
+        state["pc"] = _picklable(self.pc)
         return state
 
     def __setstate__(self, state: dict) -> None:
+        state["pc"] = _unpicklable(state["pc"])
         self.__dict__.update(state)
         fref, v, fmax, dx, fheld = self._fref, self._v, self._fmax, self._dx, self._fheld
         self._bind()
@@ -576,9 +613,15 @@ class HapticLoop:
                 u0 = lim0 / b0
                 u1 = lim1 / b1
                 u2 = lim2 / b2
-                mm[0] = abs(a00 * u0 + a10 * u1 + a20 * u2)
-                mm[1] = abs(a01 * u0 + a11 * u1 + a21 * u2)
-                mm[2] = abs(a02 * u0 + a12 * u1 + a22 * u2)
+                if u0 < 0.0:
+                    u0 = -u0
+                if u1 < 0.0:
+                    u1 = -u1
+                if u2 < 0.0:
+                    u2 = -u2
+                mm[0] = abs(a00) * u0 + abs(a10) * u1 + abs(a20) * u2
+                mm[1] = abs(a01) * u0 + abs(a11) * u1 + abs(a21) * u2
+                mm[2] = abs(a02) * u0 + abs(a12) * u1 + abs(a22) * u2
                 md[0] = x - xp
                 md[1] = y - yp
                 md[2] = z - zp
@@ -661,6 +704,9 @@ class HapticLoop:
                         u0 = h0 / b0
                         u1 = h1 / b1
                         u2 = h2 / b2
+                    v0 = k0 / b0
+                    v1 = k1 / b1
+                    v2 = k2 / b2
                     fv = fref.tolist()
                     vl = vv.tolist()
                     ml = fmax.tolist()
@@ -713,6 +759,9 @@ class HapticLoop:
                         a00 * u0 + a10 * u1 + a20 * u2,
                         a01 * u0 + a11 * u1 + a21 * u2,
                         a02 * u0 + a12 * u1 + a22 * u2,
+                        a00 * v0 + a10 * v1 + a20 * v2,
+                        a01 * v0 + a11 * v1 + a21 * v2,
+                        a02 * v0 + a12 * v1 + a22 * v2,
                         e_obs,
                         e_obs + ds,
                         ds,

@@ -19,7 +19,7 @@ def _loop(env: gym.Env):
     return loop
 
 
-class PassivityWrapper(gym.Wrapper):
+class PassivityWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Put ``controller`` in the haptic loop and report its diagnostics in ``info``.
 
     Args:
@@ -34,7 +34,14 @@ class PassivityWrapper(gym.Wrapper):
     """
 
     def __init__(self, env: gym.Env, controller: Any, observer: str = "displacement") -> None:
-        super().__init__(env)
+        # Recorded (deep-copied) for env re-creation: a name, not a live controller.
+        spec_pc = controller
+        if controller is not None and not isinstance(controller, str):
+            spec_pc = getattr(controller, "name", "") or (
+                f"{type(controller).__module__}:{type(controller).__qualname__}"
+            )
+        gym.utils.RecordConstructorArgs.__init__(self, controller=spec_pc, observer=observer)
+        gym.Wrapper.__init__(self, env)
         from haptic_gym.envs.haptic_wall import make_pc
 
         self.pc = make_pc(controller, observer)
@@ -64,7 +71,7 @@ class PassivityWrapper(gym.Wrapper):
         return obs, reward, terminated, truncated, self._diagnostics(info, stepped=True)
 
 
-class TraceRecorder(gym.Wrapper):
+class TraceRecorder(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Record the haptic loop's per-tick trace of every episode.
 
     The buffer is preallocated for the whole episode at reset (``capacity_seconds`` or the
@@ -79,7 +86,8 @@ class TraceRecorder(gym.Wrapper):
     """
 
     def __init__(self, env: gym.Env, capacity_seconds: float | None = None) -> None:
-        super().__init__(env)
+        gym.utils.RecordConstructorArgs.__init__(self, capacity_seconds=capacity_seconds)
+        gym.Wrapper.__init__(self, env)
         self.capacity_seconds = capacity_seconds
         self.last_trace: dict[str, np.ndarray] | None = None
         self._started = False
