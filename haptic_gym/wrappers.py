@@ -75,8 +75,9 @@ class TraceRecorder(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Record the haptic loop's per-tick trace of every episode.
 
     The buffer is preallocated for the whole episode at reset (``capacity_seconds`` or the
-    env's episode length); recording costs one branch per tick when off and about 2-3 µs
-    per tick when on.
+    env's episode length); recording costs one branch per tick when off and about 10 µs per
+    tick when on (a 58-value row per tick; measured: the env runs 4.4× real time without,
+    3.6× with).
 
     Attributes:
         trace: The current episode's trace so far (dict of arrays, see
