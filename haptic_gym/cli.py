@@ -99,6 +99,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(func=_run)
     m = sub.add_parser("main", help="the main job (what ./dev.sh main runs)")
     m.set_defaults(func=_main_job)
+    from haptic_gym.leaderboard.cli import add_leaderboard_parser
+
+    add_leaderboard_parser(sub)
     return p
 
 

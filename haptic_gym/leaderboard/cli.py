@@ -1,0 +1,165 @@
+"""``haptic-gym leaderboard`` (and ``haptic-gym bench leaderboard``).
+
+``haptic_gym.cli.build_parser`` calls :func:`add_leaderboard_parser` with its sub-parsers.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+from haptic_gym.leaderboard.runner import DEFAULT_OUT
+from haptic_gym.leaderboard.suite import DEFAULT_SUITE, SuiteError
+
+
+def _csv(s: str) -> list[str]:
+    return [x.strip() for x in s.split(",") if x.strip()]
+
+
+def run_cli(args: argparse.Namespace) -> int:
+    """Run the leaderboard, print the Markdown table, write the reports.
+
+    Returns:
+        0 if at least one controller was scored, 1 if none was, 2 for a bad suite or a
+        results file in use, 130 if interrupted (finished episodes are kept).
+    """
+    from haptic_gym.leaderboard.report import (
+        header_line,
+        markdown_table,
+        problems_markdown,
+        write_reports,
+    )
+    from haptic_gym.leaderboard.runner import run_leaderboard
+
+    out = Path(args.out)
+    try:
+        res = run_leaderboard(
+            controllers=_csv(args.controllers) if args.controllers else None,
+            suite=args.suite,
+            seeds=args.seeds,
+            out=out,
+            jobs=args.jobs,
+            backend=args.backend,
+            address=args.address,
+            quick=args.quick,
+            episode_fn=args.episode_fn,
+            progress=not args.no_progress,
+            fresh=args.fresh,
+        )
+    except (SuiteError, RuntimeError) as exc:
+        print(f"haptic-gym leaderboard: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(
+            f"\ninterrupted: finished episodes are kept in {out / 'results.jsonl'}; "
+            "run the same command again to resume",
+            file=sys.stderr,
+        )
+        return 130
+    scores = res.scores()
+    run = {
+        "episodes run": res.n_run,
+        "episodes reused from results.jsonl": res.n_reused,
+        "bad lines repaired": res.repaired,
+        "wall time (s)": round(res.wall_time_s, 1),
+        "backend": res.backend,
+        "processes": res.jobs,
+        "python": res.versions.get("python", "?"),
+        "scipy": res.versions.get("scipy", "?"),
+    }
+    print(header_line(scores))
+    print()
+    print(markdown_table(scores))
+    probs = problems_markdown(scores, res.entry_errors)
+    if probs:
+        print("\nBroken entries:\n" + probs)
+    paths = write_reports(scores, out, res.entry_errors, run, figures=not args.no_figures)
+    print(
+        f"\n{res.n_run} episodes run, {res.n_reused} reused, {res.wall_time_s:.1f} s; "
+        f"reports in {out}/ ({', '.join(p.name for p in paths.values())})",
+        file=sys.stderr,
+    )
+    return 0 if scores.ranking else 1
+
+
+def add_leaderboard_parser(sub: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add the ``leaderboard`` sub-command (and ``bench leaderboard`` if ``bench`` exists).
+
+    Args:
+        sub: The ``add_subparsers()`` object of ``haptic-gym``'s parser.
+
+    Returns:
+        The ``leaderboard`` parser.
+    """
+    p = sub.add_parser(
+        "leaderboard",
+        help="rank passivity controllers on a versioned scenario suite",
+        description=(
+            "Run every registered controller (or those named) over a scenario suite, several "
+            "seeds each, in parallel processes; print a ranked Markdown table and write CSV, "
+            "JSON and figures. Finished episodes go to OUT/results.jsonl as they finish; run "
+            "the same command again to resume an interrupted run."
+        ),
+    )
+    p.add_argument(
+        "--controllers",
+        metavar="A,B,...",
+        help="registry names or package.module:Class paths (default: every registered one)",
+    )
+    p.add_argument(
+        "--suite", default=DEFAULT_SUITE, help=f"suite name or .json path (default {DEFAULT_SUITE})"
+    )
+    p.add_argument("--seeds", type=int, metavar="N", help="seeds per entry (default: the suite's)")
+    p.add_argument(
+        "--out",
+        default=str(DEFAULT_OUT),
+        metavar="DIR",
+        help=f"output folder (default {DEFAULT_OUT})",
+    )
+    p.add_argument(
+        "--jobs", type=int, metavar="N", help="worker processes (default: one per core; 0: none)"
+    )
+    p.add_argument("--backend", choices=["local", "ray"], default="local")
+    p.add_argument("--address", help="Ray cluster address (--backend ray; default: local Ray)")
+    p.add_argument("--quick", action="store_true", help="smoke test: 0.5 s episodes, one seed")
+    p.add_argument("--fresh", action="store_true", help="ignore stored results, run all again")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument(
+        "--episode-fn",
+        metavar="MOD:FUNC",
+        help="advanced: replacement episode function (e.g. haptic_gym.leaderboard.testing:"
+        "fake_episode for a physics-free dry run)",
+    )
+    p.set_defaults(func=run_cli)
+    _extend_bench(sub)
+    return p
+
+
+def _bench_cli(args: argparse.Namespace) -> int:
+    from haptic_gym.leaderboard.bench import bench_leaderboard
+
+    n = max(4, int(os.environ.get("HAPTIC_GYM_BENCH_EPISODES", "8")))
+    print(bench_leaderboard(n_episodes=n, duration=args.seconds)["markdown"])
+    return 0
+
+
+def _extend_bench(sub: argparse._SubParsersAction) -> None:
+    """Teach an existing ``bench`` sub-command the choice ``leaderboard`` (if it has one)."""
+    bench = sub.choices.get("bench") if hasattr(sub, "choices") else None
+    if bench is None:
+        return
+    what = next((a for a in bench._actions if a.dest == "what"), None)
+    if what is None or what.choices is None or "leaderboard" in what.choices:
+        return
+    what.choices = [*what.choices, "leaderboard"]
+    inner = bench.get_default("func")
+
+    def dispatch(args: argparse.Namespace) -> int:
+        if args.what == "leaderboard":
+            return _bench_cli(args)
+        return inner(args) if inner else 1
+
+    bench.set_defaults(func=dispatch)

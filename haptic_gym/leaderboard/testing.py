@@ -1,0 +1,172 @@
+"""Stand-ins for testing the leaderboard machinery without the physics.
+
+* :func:`fake_episode` has the signature of :func:`haptic_gym.scenarios.run_episode` and runs
+  the named controller for real, on a seeded synthetic input stream (``haptic_gym.bench``'s
+  anisotropic references and motions, one tick per 5 ms of ``duration``), then returns metrics
+  with the real names. It is deterministic, fast (about 1 ms per simulated second) and raises
+  like the real one: ``ValueError`` for unknown names, ``FloatingPointError`` for a controller
+  that returns a non-finite force.
+* :func:`slow_fake_episode` sleeps ``$HAPTIC_GYM_FAKE_SLEEP`` s (default 0.1) first, so a test
+  can kill a run halfway.
+* :class:`RaisingController` and :class:`NaNController` misbehave mid-episode, for the
+  bad-input tests (``"haptic_gym.leaderboard.testing:RaisingController"``).
+
+Their numbers mean nothing about haptics.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+import zlib
+from typing import Any
+
+import numpy as np
+
+from haptic_gym.passivity import PassivityController, make_controller
+from haptic_gym.passivity.controllers import TDPA
+from haptic_gym.passivity.result import Dissipation
+
+#: Names the fake accepts when :mod:`haptic_gym.scenarios` is not importable.
+FAKE_SCENARIOS = (
+    "approach-hold",
+    "slide-anisotropic",
+    "weak-joint",
+    "contact-compare",
+    "tap",
+    "smooth-random",
+)
+FAKE_DEVICES = {
+    "equal": (1.0, 1.0, 1.0),
+    "weak-j2": (1.0, 1.0 / 3.0, 1.0),
+    "weak-j1-strong-j3": (0.5, 1.0, 1.5),
+}
+_TS = 2e-4  # s
+
+
+def _known() -> tuple[Any, Any]:
+    try:
+        from haptic_gym.scenarios import DEVICE_SETTINGS, SCENARIOS
+    except ImportError:
+        return FAKE_SCENARIOS, FAKE_DEVICES
+    return SCENARIOS, DEVICE_SETTINGS
+
+
+def fake_episode(
+    controller: Any = "prioritized-box",
+    scenario: str = "approach-hold",
+    seed: int = 0,
+    device: str | None = None,
+    duration: float | None = None,
+) -> dict[str, float]:
+    """A deterministic synthetic episode with the real metric names.
+
+    Args:
+        controller: Registry name, ``"package.module:Class"`` or an instance.
+        scenario: A scenario name.
+        seed: Seed of the input stream.
+        device: Device setting name (scales the per-axis limits); ``None``: ``"equal"``.
+        duration: Simulated length (s); ``None``: 1 s. One tick per 5 ms.
+
+    Returns:
+        ``energy_true_min`` (J), ``violation_share``, ``violation_impulse`` (N·m·s),
+        ``force_rms_error`` (N), ``inversion_share``, ``diverged`` (always 0), ``ticks``,
+        ``wall_time_s`` (s).
+
+    Raises:
+        ValueError: for an unknown controller, scenario or device.
+        FloatingPointError: if the controller returns a non-finite force.
+    """
+    from haptic_gym.bench import controller_inputs
+
+    t0 = time.perf_counter()
+    scenarios, devices = _known()
+    if scenario not in scenarios:
+        raise ValueError(f"unknown scenario {scenario!r}")
+    device = "equal" if device is None else device
+    if device not in devices:
+        raise ValueError(f"unknown device setting {device!r}")
+    pc = make_controller(controller)
+    n = max(2, round((1.0 if duration is None else duration) / 5e-3))
+    stream = zlib.crc32(f"{scenario}/{device}/{int(seed)}".encode())
+    data = controller_inputs(n, seed=stream)
+    scale = np.asarray(devices[device], dtype=float)
+    f_max = data["f_max"] * scale
+    f_ref = data["f_ref"] * scale
+    v = data["v"]
+    pc.reset()
+    cmd = np.empty_like(f_ref)
+    for k in range(n):
+        cmd[k] = pc.step(f_ref[k], v[k], f_max[k]).f_cmd
+        if not np.all(np.isfinite(cmd[k])):
+            raise FloatingPointError(f"controller returned a non-finite force at tick {k}")
+    applied = np.clip(cmd, -f_max, f_max)
+    e_true = -np.cumsum(_TS * np.einsum("ij,ij->i", applied, v))
+    excess = np.maximum(0.0, np.abs(cmd) - f_max)
+    pulls = (f_ref[:, 2] > 0) & (cmd[:, 2] < 0)
+    return {
+        "energy_true_min": float(min(0.0, e_true.min())),
+        "violation_share": float(np.mean(excess.max(axis=1) > 0)),
+        "violation_impulse": float(excess.sum() * _TS),
+        "force_rms_error": float(np.sqrt(np.mean(np.sum((cmd - f_ref) ** 2, axis=1)))),
+        "inversion_share": float(pulls.mean()),
+        "diverged": 0.0,
+        "ticks": float(n),
+        "wall_time_s": time.perf_counter() - t0,
+    }
+
+
+def slow_fake_episode(**kwargs: Any) -> dict[str, float]:
+    """:func:`fake_episode` after sleeping ``$HAPTIC_GYM_FAKE_SLEEP`` seconds (default 0.1)."""
+    time.sleep(float(os.environ.get("HAPTIC_GYM_FAKE_SLEEP", "0.1")))
+    return fake_episode(**kwargs)
+
+
+class RaisingController(TDPA):
+    """TDPA that raises ``RuntimeError`` on its 50th tick (a buggy third-party PC)."""
+
+    name = "test-raises"
+    summary = "raises mid-episode (tests only)"
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._ticks = 0
+
+    def reset(self, energy: float = 0.0) -> None:
+        """Start a new episode (the tick count restarts)."""
+        super().reset(energy)
+        self._ticks = 0
+
+    def step(self, *args: Any, **kwargs: Any) -> Dissipation:
+        """TDPA's step, until tick 50."""
+        self._ticks += 1
+        if self._ticks >= 50:
+            raise RuntimeError("RaisingController: deliberate failure at tick 50")
+        return super().step(*args, **kwargs)
+
+
+class NaNController(PassivityController):
+    """Returns a NaN force from its 20th tick on (a numerically broken PC)."""
+
+    name = "test-nan"
+    summary = "returns NaN forces mid-episode (tests only)"
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._ticks = 0
+
+    def reset(self, energy: float = 0.0) -> None:
+        """Start a new episode (the tick count restarts)."""
+        super().reset(energy)
+        self._ticks = 0
+
+    def step(self, *args: Any, **kwargs: Any) -> Dissipation:
+        """Pass-through, NaN from tick 20."""
+        res = super().step(*args, **kwargs)
+        self._ticks += 1
+        if self._ticks >= 20:
+            res.f_cmd[:] = np.nan
+        return res
+
+    def _kn(self, f, v, e, m):
+        return f.copy(), 0.0, 0.0, 0.0
