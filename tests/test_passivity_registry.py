@@ -159,3 +159,20 @@ def test_step_works_in_any_dimension(n):
         for _ in range(5):
             r = pc.step(rng.normal(size=n), rng.normal(size=n), np.full(n, 3.0))
             assert r.f_cmd.shape == (n,)
+
+
+@pytest.mark.parametrize("name", BUILTIN)
+def test_controllers_pickle_round_trip_mid_episode(name):
+    import pickle
+
+    rng = np.random.default_rng(7)
+    pc = make_controller(name)
+    for _ in range(20):
+        pc.step(rng.normal(size=3), rng.normal(size=3), np.full(3, 2.0))
+    twin = pickle.loads(pickle.dumps(pc))
+    for _ in range(20):
+        f, v = rng.normal(size=3), rng.normal(size=3)
+        a = pc.step(f, v, np.full(3, 2.0))
+        b = twin.step(f, v, np.full(3, 2.0))
+        np.testing.assert_array_equal(a.f_cmd, b.f_cmd)
+        assert a.energy == b.energy

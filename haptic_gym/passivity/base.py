@@ -93,6 +93,15 @@ class PassivityController:
         self._held: np.ndarray | None = None
         self._h0 = self._h1 = self._h2 = 0.0
 
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state.pop("_out", None)  # a memoryview does not pickle; rebuilt on load
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._out = memoryview(self._res.f_cmd)
+
     # ------------------------------------------------------------------ state
     @property
     def energy(self) -> float:
