@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # One entry point for a fresh clone: creates (or reuses) .venv, installs the project, then runs.
-#   ./dev.sh main   -> the project's main job (leaderboard on its default suite)
+#   ./dev.sh main   -> the project's main job: haptic-gym leaderboard on its default suite
 #   ./dev.sh test   -> the test suite
 #   ./dev.sh <any haptic-gym arguments>
 set -euo pipefail
@@ -23,7 +23,7 @@ fi
 export MUJOCO_GL=${MUJOCO_GL:-egl}
 cmd=${1:-main}
 case "$cmd" in
-    main) shift || true; exec $VENV/bin/haptic-gym main "$@" ;;
+    main) shift || true; exec $VENV/bin/haptic-gym leaderboard "$@" ;;
     test) shift; exec $VENV/bin/python -m pytest "$@" ;;
     *) exec $VENV/bin/haptic-gym "$@" ;;
 esac

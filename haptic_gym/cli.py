@@ -68,14 +68,6 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _main_job(args: argparse.Namespace) -> int:
-    """The README's main command: the most complete evaluation that exists."""
-    from haptic_gym.bench import bench_controllers
-
-    print(bench_controllers())
-    return 0
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``haptic-gym`` (exposed for tests and docs)."""
     p = argparse.ArgumentParser(prog="haptic-gym", description="Benchmark for haptic stabilizers.")
@@ -97,8 +89,6 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--plot", default=None, help="write a figure in the paper's layout here")
     r.add_argument("--json", action="store_true", help="print the metrics as JSON")
     r.set_defaults(func=_run)
-    m = sub.add_parser("main", help="the main job (what ./dev.sh main runs)")
-    m.set_defaults(func=_main_job)
     from haptic_gym.leaderboard.cli import add_leaderboard_parser
 
     add_leaderboard_parser(sub)

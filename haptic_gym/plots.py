@@ -78,22 +78,44 @@ def plot_episode(trace: Mapping, path: str | Path, title: str = "") -> Path:
     return path
 
 
-def plot_compare(traces: Mapping[str, Mapping], path: str | Path, title: str = "") -> Path:
-    """Normal force and joint-limit use of several controllers on the same scenario."""
+def _windows(t: np.ndarray, x: np.ndarray, width: int) -> tuple[np.ndarray, ...]:
+    n = len(x) // width * width
+    if n == 0:
+        return t, x, x, x
+    xs = x[:n].reshape(-1, width)
+    return t[:n].reshape(-1, width)[:, 0], xs.min(axis=1), xs.mean(axis=1), xs.max(axis=1)
+
+
+def plot_compare(
+    traces: Mapping[str, Mapping], path: str | Path, title: str = "", window: float = 0.01
+) -> Path:
+    """Normal force and joint-limit use of several controllers on the same scenario.
+
+    Tick-rate chatter would hide one curve behind another, so each controller is drawn as its
+    ``window``-second mean (line) and min-max envelope (band).
+    """
     plt = _plt()
     fig, ax = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
-    for name, tr in traces.items():
+    for i, (name, tr) in enumerate(traces.items()):
         t = np.asarray(tr["t"])
-        ax[0].plot(t, np.asarray(tr["f_applied"])[:, 2], lw=0.8, label=name)
+        w = max(1, round(window / float(tr.get("ts", 2e-4))))
+        color = f"C{i}"
+        fz = np.asarray(tr["f_applied"])[:, 2]
+        tw, lo, mean, hi = _windows(t, fz, w)
+        ax[0].fill_between(tw, lo, hi, color=color, alpha=0.25, lw=0)
+        ax[0].plot(tw, mean, color=color, lw=1.2, label=name)
         use = np.max(np.abs(np.asarray(tr["tau_cmd"])) / np.asarray(tr["tau_max"]), axis=1)
-        ax[1].plot(t, use, lw=0.8, label=name)
+        tw, lo, mean, hi = _windows(t, use, w)
+        ax[1].fill_between(tw, lo, hi, color=color, alpha=0.25, lw=0)
+        ax[1].plot(tw, hi, color=color, lw=1.2, label=f"{name} (window max)")
     ax[0].set_ylabel("applied normal force (N)")
     ax[1].axhline(1.0, color="r", ls="--", lw=1)
     ax[1].set_ylabel("max_j |τ_cmd,j| / τ_max,j")
     ax[1].set_xlabel("time (s)")
-    ax[0].legend(fontsize=8, ncol=2)
+    ax[0].legend(fontsize=8, ncol=2, loc="upper left")
+    ax[1].legend(fontsize=8, loc="upper left")
     if title:
-        ax[0].set_title(title)
+        ax[0].set_title(title, fontsize=10)
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
