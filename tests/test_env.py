@@ -11,7 +11,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
 
 import haptic_gym  # noqa: F401  (registers HapticWall-v0)
-from haptic_gym.envs.haptic_wall import COST_TERMS, REWARD_TERMS, HapticWallEnv
+from haptic_gym.envs.haptic_wall import COST_TERMS, MODE_TERMS, REWARD_TERMS, HapticWallEnv
 from haptic_gym.loop import TRACE_FIELDS
 from haptic_gym.wrappers import PassivityWrapper, TraceRecorder
 
@@ -106,23 +106,55 @@ def test_exact_determinism_and_pickle_round_trip() -> None:
     assert np.array_equal(t1["x"], a["x"])  # and equals the uninterrupted run
 
 
-def test_reward_is_exactly_the_sum_of_its_terms() -> None:
-    env = HapticWallEnv(active_wall=True, controller="tdpa", episode_seconds=1.0)
+@pytest.mark.parametrize("mode", ["adversarial", "anisotropic"])
+def test_reward_is_exactly_the_sum_of_its_terms(mode: str) -> None:
+    env = HapticWallEnv(active_wall=True, controller="tdpa", episode_seconds=1.0, reward_mode=mode)
     env.reset(seed=0)
-    stressed = 0.0
+    totals = dict.fromkeys(REWARD_TERMS, 0.0)
     for a in _actions(250):
         _obs, r, term, trunc, info = env.step(a)
         assert r == sum(info[f"reward_{k}"] for k in REWARD_TERMS)
         assert info["cost"] == sum(info[f"cost_{k}"] for k in COST_TERMS)
-        assert all(info[f"reward_{k}"] >= 0.0 for k in REWARD_TERMS)
-        stressed += r
+        assert all(info[f"reward_{k}"] >= 0.0 for k in REWARD_TERMS if k != "hand_force")
+        assert info["reward_hand_force"] <= 0.0
+        for k in REWARD_TERMS:
+            totals[k] += info[f"reward_{k}"]
         if term or trunc:
             break
-    assert stressed > 0.0  # TDPA on the active wall violates limits: the reward sees it
+    off = set(REWARD_TERMS) - set(MODE_TERMS[mode])
+    assert all(totals[k] == 0.0 for k in off), totals  # other modes' terms stay 0
+    if mode == "adversarial":
+        # TDPA on the active wall violates limits and the contact force oscillates
+        assert totals["violation"] > 0.0 and totals["oscillation"] > 0.0
+    else:
+        assert totals["contact"] > 0.0 and totals["anisotropy"] > 0.0
+        assert totals["diversity"] > 0.0
     zero = HapticWallEnv(active_wall=True, controller="tdpa", reward_mode="zero")
     zero.reset(seed=0)
     _obs, r, *_rest, info = zero.step(np.zeros(3, np.float32))
     assert r == 0.0 and all(info[f"reward_{k}"] == 0.0 for k in REWARD_TERMS)
+
+
+def test_hand_force_penalty_and_reward_weights() -> None:
+    """Pushing far past the hand-force limit costs reward; a weight scales its term."""
+    rewards = {}
+    for wgt in (1.0, 2.0):
+        env = HapticWallEnv(
+            hand_force_limit=5.0, episode_seconds=1.0, reward_weights={"hand_force": wgt}
+        )
+        env.reset(seed=0)
+        pen = 0.0
+        for _ in range(150):
+            *_x, info = env.step(np.array([0.0, 0.0, -1.0], np.float32))
+            pen += info["reward_hand_force"]
+            if info["cost_hand_force"] > 0.0:
+                expect = -wgt * (info["cost_hand_force"] / env.dt) / 5.0
+                assert info["reward_hand_force"] == pytest.approx(expect, rel=1e-12)
+        rewards[wgt] = pen
+    assert rewards[1.0] < 0.0
+    assert rewards[2.0] == pytest.approx(2.0 * rewards[1.0], rel=1e-12)
+    with pytest.raises(ValueError, match="unknown reward term"):
+        HapticWallEnv(reward_weights={"nope": 1.0})
 
 
 def test_hand_force_cost_and_workspace_cost() -> None:

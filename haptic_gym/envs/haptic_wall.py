@@ -19,15 +19,60 @@ from haptic_gym.envs.hand import HandImpedance
 from haptic_gym.loop import DEFAULT_SUBSTEPS, LOOP_RATE, TS, HapticLoop
 from haptic_gym.world.wall import PAPER_DAMPING, PAPER_STIFFNESS, Wall
 
-__all__ = ["COST_TERMS", "DEFAULT_CONTROLLER", "REWARD_TERMS", "HapticWallEnv", "make_pc"]
+__all__ = [
+    "COST_TERMS",
+    "DEFAULT_CONTROLLER",
+    "MODE_TERMS",
+    "REWARD_MODES",
+    "REWARD_TERMS",
+    "HapticWallEnv",
+    "make_pc",
+]
 
 #: Default stabilizer (the paper's method with per-joint box limits).
 DEFAULT_CONTROLLER = "prioritized-box"
-#: Names of the reward terms, in the order they are summed (``info["reward_<name>"]``).
-REWARD_TERMS = ("violation", "energy", "inversion")
+#: Names of every reward term, in the order they are summed (``info["reward_<name>"]``; a term
+#: that is not part of the chosen mode is reported as 0.0).
+REWARD_TERMS = (
+    "violation",
+    "energy",
+    "inversion",
+    "oscillation",
+    "contact",
+    "anisotropy",
+    "diversity",
+    "hand_force",
+)
+#: The terms each reward mode uses (the others are 0 in that mode).
+MODE_TERMS: dict[str, tuple[str, ...]] = {
+    "adversarial": ("violation", "energy", "inversion", "oscillation", "hand_force"),
+    "anisotropic": ("contact", "anisotropy", "diversity", "hand_force"),
+    "zero": (),
+}
+REWARD_MODES = tuple(MODE_TERMS)
+#: Default weights of the reward terms (``reward_weights`` overrides them).
+DEFAULT_REWARD_WEIGHTS: dict[str, float] = {
+    "violation": 1.0,
+    "energy": 1.0,
+    "inversion": 1.0,
+    "oscillation": 1.0,
+    "contact": 0.25,
+    "anisotropy": 1.0,
+    "diversity": 0.5,
+    "hand_force": 1.0,
+}
 #: Names of the safety costs (``info["cost_<name>"]``), summed into ``info["cost"]``.
 COST_TERMS = ("hand_force", "workspace", "divergence")
-REWARD_MODES = ("stress", "zero")
+#: Force floor of the oscillation term's normalisation (N).
+OSCILLATION_FORCE_FLOOR = 1.0
+#: Joint-speed ratio (dominant / next) at which the anisotropy term saturates.
+ANISOTROPY_RATIO = 3.0
+#: Dominant joint speed at which the anisotropy term saturates (rad/s).
+ANISOTROPY_SPEED = 1.0
+#: Wall-plane distance from the recent mean contact point at which diversity saturates (m).
+DIVERSITY_DISTANCE = 0.02
+#: Time constant of that recent mean (exponential moving average, s).
+DIVERSITY_TAU = 0.5
 
 
 def _has_display() -> bool:
@@ -97,20 +142,46 @@ class HapticWallEnv(gym.Env):
 
     Values are clipped to the bounds (only a diverging run reaches them).
 
-    **Reward** (``reward_mode="stress"``, for adversaries that look for motions that break the
-    stabilizer), summed over the step's ticks, every term also in ``info["reward_<term>"]``
-    and ``reward == info["reward_violation"] + info["reward_energy"] +
-    info["reward_inversion"]`` exactly:
+    **Reward**: every term is in ``info["reward_<term>"]`` for every mode (0.0 when the term is
+    not part of the mode), and ``reward == sum(info["reward_<t>"] for t in REWARD_TERMS)``
+    exactly (summed in that order). Weights ``w`` come from ``reward_weights`` (defaults in
+    :data:`DEFAULT_REWARD_WEIGHTS`). Which terms a mode uses is :data:`MODE_TERMS`.
+
+    ``reward_mode="adversarial"`` (default; for red-team operators that look for the motions
+    that break the stabilizer), per operator step, all dimensionless except ``energy``:
 
     * ``violation``: ``w · mean over ticks of Σ_j max(0, |τ_cmd,j| - τ_max,j) / τ_max,j``
-      (commanded torque beyond the motors' limits, dimensionless);
+      (commanded torque beyond the motors' limits);
     * ``energy``: ``w · 1000 · max(0, E_true(start) - E_true(end))``, the energy (mJ) the true
       port generated this step (from the applied torques and the true joint displacement);
     * ``inversion``: ``w · share of ticks`` in contact whose commanded force pulls into the
-      wall.
+      wall;
+    * ``oscillation``: ``w · |ΔF_n| / (|F_n| + |F_n,prev| + 1 N)`` when in contact at both
+      ends of the step, else 0: the normalised variation of the rendered normal force
+      ``F_n = obs[8]`` (``J⁻ᵀ τ_applied`` along the wall normal ``+z``, N), sampled at the
+      operator rate; in ``[0, 1)``;
+    * ``hand_force``: ``-w · max(0, |F_hand| - hand_force_limit) / hand_force_limit``, a
+      penalty (<= 0): the operator wins through its motion, not by pushing harder than a
+      person.
 
-    Weights ``w`` come from ``reward_weights`` (default 1 each). ``reward_mode="zero"`` gives 0
-    (terms still reported, all 0).
+    ``reward_mode="anisotropic"`` (diverse motions that keep contact while driving one joint
+    much harder than the others, the condition of the paper's Experiment 1), with ``c`` the
+    share of the step's ticks in contact:
+
+    * ``contact``: ``w · c``;
+    * ``anisotropy``: ``w · c · clip((r - 1) / (R - 1), 0, 1) · min(1, |q̇|₁ / q̇_ref)``, where
+      ``|q̇|₁ >= |q̇|₂`` are the two fastest joint speeds of the loop's velocity estimate at
+      the step's end (rad/s), ``r = |q̇|₁ / |q̇|₂``, ``R = 3`` (:data:`ANISOTROPY_RATIO`) and
+      ``q̇_ref = 1 rad/s`` (:data:`ANISOTROPY_SPEED`);
+    * ``diversity``: ``w · c · min(1, d / 0.02 m)`` while in contact, ``d`` the wall-plane
+      (x, y) distance (m) of the handle from an exponential moving average (time constant
+      0.5 s) of its past contact positions: it pays for moving over the wall, not for
+      settling;
+    * ``hand_force``: the penalty above.
+
+    ``reward_mode="zero"`` gives 0 (every term reported, all 0). The operator stays human-like
+    in every mode: the action box bounds the hand-target speed, the hand is the passive
+    impedance below, and ``cost_hand_force`` is reported as a cost as well.
 
     **Costs** (Safety-Gymnasium convention, ``info["cost"]`` their sum): ``cost_hand_force``,
     ``max(0, |F_hand| - hand_force_limit) · dt`` (N·s; the operator pushing harder than a
@@ -158,8 +229,9 @@ class HapticWallEnv(gym.Env):
         substeps: Physics substeps per 0.2 ms tick.
         encoder_resolution: Encoder quantum at the joint (rad), ``None`` = exact.
         velocity_cutoff: Low-pass cut-off on the velocity estimate (Hz), ``None`` = off.
-        reward_mode: ``"stress"`` or ``"zero"``.
-        reward_weights: Weights of the reward terms (dict, missing = 1).
+        reward_mode: ``"adversarial"``, ``"anisotropic"`` or ``"zero"``.
+        reward_weights: Weights of the reward terms (dict, missing = the default in
+            :data:`DEFAULT_REWARD_WEIGHTS`).
         record_trace: Record the per-tick trace of every episode.
         gravity_balanced: Device links gravity-compensated (default) or not.
         render_mode: ``None``, ``"rgb_array"`` (``mujoco.Renderer``, headless via EGL) or
@@ -196,7 +268,7 @@ class HapticWallEnv(gym.Env):
         substeps: int = DEFAULT_SUBSTEPS,
         encoder_resolution: float | None = None,
         velocity_cutoff: float | None = None,
-        reward_mode: str = "stress",
+        reward_mode: str = "adversarial",
         reward_weights: dict[str, float] | None = None,
         record_trace: bool = False,
         gravity_balanced: bool = True,
@@ -233,13 +305,14 @@ class HapticWallEnv(gym.Env):
             raise ValueError(f"max_target_speed must be > 0 m/s, got {max_target_speed!r}")
         if not (math.isfinite(reset_noise) and reset_noise >= 0):
             raise ValueError(f"reset_noise must be >= 0 m, got {reset_noise!r}")
-        weights = {k: 1.0 for k in REWARD_TERMS}
+        weights = dict(DEFAULT_REWARD_WEIGHTS)
         for k, v in (reward_weights or {}).items():
             if k not in weights:
                 raise ValueError(f"unknown reward term {k!r}; terms are {REWARD_TERMS}")
             weights[k] = float(v)
         self.reward_mode = reward_mode
         self.reward_weights = weights
+        self._mode_terms = frozenset(MODE_TERMS[reward_mode])
         if isinstance(hand, dict):
             hand = HandImpedance(**hand)
         self.observer = observer
@@ -285,6 +358,9 @@ class HapticWallEnv(gym.Env):
         self._obs_low, self._obs_high = lo, hi
         self._steps = 0
         self._last_obs = np.zeros(13)
+        self._prev_fn = 0.0
+        self._prev_contact = False
+        self._xy_mean: np.ndarray | None = None
         self._renderer = None
         self._viewer = None
 
@@ -325,6 +401,9 @@ class HapticWallEnv(gym.Env):
             self.loop.enable_trace(self.max_steps * self.ticks_per_step)
         self._steps = 0
         obs = self._observation()
+        self._prev_fn = float(obs[8])
+        self._prev_contact = bool(obs[12] > 0.5)
+        self._xy_mean = None
         info = {"t": 0.0, "diverged": False, "energy_true": 0.0, "energy_obs": self.loop.pc.energy}
         if self.render_mode == "human":
             self.render()
@@ -356,25 +435,19 @@ class HapticWallEnv(gym.Env):
         n = max(loop.run_ticks, 1)
         diverged = loop.diverged
 
-        # reward terms (fixed order, summed exactly as reported)
-        w = self.reward_weights
-        if self.reward_mode == "stress":
-            r_v = w["violation"] * (loop.run_excess / (n * TS))
-            gen = e0 - loop.energy_true
-            r_e = w["energy"] * 1000.0 * (gen if gen > 0.0 and math.isfinite(gen) else 0.0)
-            r_i = w["inversion"] * (loop.run_inversion_ticks / n)
-        else:
-            r_v = r_e = r_i = 0.0
-        reward = r_v + r_e + r_i
-
         f_hand = self._hand_force()
         fmag = float(np.linalg.norm(f_hand)) if np.all(np.isfinite(f_hand)) else 0.0
+        obs = self._observation()
+        terms = self._reward_terms(e0, n, fmag, obs)
+        reward = 0
+        for k in REWARD_TERMS:
+            reward += terms[k]
+
         c_hand = max(0.0, fmag - self.hand_force_limit) * self.dt
         c_ws = self.dt if clipped else 0.0
         c_div = 1.0 if diverged else 0.0
         cost = c_hand + c_ws + c_div
 
-        obs = self._observation()
         terminated = diverged
         truncated = (not terminated) and self._steps >= self.max_steps
         info = {
@@ -391,9 +464,7 @@ class HapticWallEnv(gym.Env):
             "inversion_ticks": loop.run_inversion_ticks,
             "scaled_ticks": loop.run_scaled_ticks,
             "hand_force": f_hand,
-            "reward_violation": r_v,
-            "reward_energy": r_e,
-            "reward_inversion": r_i,
+            **{f"reward_{k}": terms[k] for k in REWARD_TERMS},
             "cost_hand_force": c_hand,
             "cost_workspace": c_ws,
             "cost_divergence": c_div,
@@ -402,6 +473,59 @@ class HapticWallEnv(gym.Env):
         if self.render_mode == "human":
             self.render()
         return obs, float(reward), terminated, truncated, info
+
+    # ------------------------------------------------------------------ reward
+    def _reward_terms(
+        self, e0: float, n: int, hand_force: float, obs: np.ndarray
+    ) -> dict[str, float]:
+        """The weighted reward terms of the step just run (see the class docstring).
+
+        Args:
+            e0: True port energy at the start of the step (J).
+            n: Ticks run this step (>= 1).
+            hand_force: Magnitude of the hand's force on the handle (N).
+            obs: The observation after the step.
+        """
+        loop, w, on = self.loop, self.reward_weights, self._mode_terms
+        t = dict.fromkeys(REWARD_TERMS, 0.0)
+        contact = obs[12] > 0.5
+        fn = float(obs[8])
+        if "violation" in on:
+            t["violation"] = w["violation"] * (loop.run_excess / (n * TS))
+        if "energy" in on:
+            gen = e0 - loop.energy_true
+            t["energy"] = w["energy"] * 1000.0 * (gen if gen > 0.0 and math.isfinite(gen) else 0.0)
+        if "inversion" in on:
+            t["inversion"] = w["inversion"] * (loop.run_inversion_ticks / n)
+        if "oscillation" in on and contact and self._prev_contact:
+            den = abs(fn) + abs(self._prev_fn) + OSCILLATION_FORCE_FLOOR
+            t["oscillation"] = w["oscillation"] * abs(fn - self._prev_fn) / den
+        share = loop.run_contact_ticks / n
+        if "contact" in on:
+            t["contact"] = w["contact"] * share
+        if "anisotropy" in on and share > 0.0:
+            qd = sorted((abs(v) for v in loop._vel), reverse=True)
+            if math.isfinite(qd[0]) and qd[0] > 0.0:
+                ratio = qd[0] / max(qd[1], 1e-9)
+                grade = min(max((ratio - 1.0) / (ANISOTROPY_RATIO - 1.0), 0.0), 1.0)
+                t["anisotropy"] = (
+                    w["anisotropy"] * share * grade * min(1.0, qd[0] / ANISOTROPY_SPEED)
+                )
+        if "diversity" in on and contact:
+            xy = obs[0:2]
+            if self._xy_mean is None:
+                self._xy_mean = xy.copy()
+            d = float(np.hypot(*(xy - self._xy_mean)))
+            t["diversity"] = w["diversity"] * share * min(1.0, d / DIVERSITY_DISTANCE)
+            a = self.dt / DIVERSITY_TAU
+            self._xy_mean = (1.0 - a) * self._xy_mean + a * xy
+        if "hand_force" in on and hand_force > self.hand_force_limit:
+            t["hand_force"] = (
+                -w["hand_force"] * (hand_force - self.hand_force_limit) / self.hand_force_limit
+            )
+        self._prev_fn = fn
+        self._prev_contact = bool(contact)
+        return t
 
     # ------------------------------------------------------------------ helpers
     def _observation(self) -> np.ndarray:
