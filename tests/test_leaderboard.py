@@ -418,15 +418,16 @@ def test_bench_leaderboard_reports_episodes_per_minute_and_scaling():
 )
 def test_real_episodes_end_to_end(tmp_path):
     suite = write_suite(tmp_path, [("approach-hold", "equal")], seeds=(0,), duration=0.2)
-    res = run_leaderboard(["tdpa", "prioritized-box", RAISES], str(suite), out=tmp_path, jobs=2,
-                          progress=False)  # fmt: skip
+    res = run_leaderboard(["tdpa", "prioritized-box", RAISES, NAN], str(suite), out=tmp_path,
+                          jobs=2, progress=False)  # fmt: skip
     sc = res.scores()
-    ok = [r for r in sc.ranking if r["controller"] != RAISES]
-    assert [r["failed"] for r in ok] == [0, 0]
+    ok = [r for r in sc.ranking if r["controller"] not in (RAISES, NAN)]
+    assert [r["failed"] + r["diverged"] for r in ok] == [0, 0]
+    assert {r["controller"] for r in sc.ranking[2:]} == {RAISES, NAN}  # failures rank last
     for r in ok:
         for m in ("energy_true_min", "violation_share", "force_rms_error", "inversion_share"):
             assert math.isfinite(r["metrics"][m].mean)
-    assert [e["controller"] for e in sc.errors] == [RAISES]
+    assert {e["controller"] for e in sc.errors} == {RAISES, NAN}  # NaN: raised or diverged
     assert res.records[0]["metrics"]["ticks"] == pytest.approx(1000.0)
 
 

@@ -104,7 +104,9 @@ def problems_markdown(scores: Scores, entry_errors: Mapping[str, str] | None = N
     for (c, err), where in groups.items():
         at = ", ".join(where[:3]) + (f" and {len(where) - 3} more" if len(where) > 3 else "")
         n = len(where)
-        out.append(f"- `{c}`: {n} episode{'s' * (n != 1)} failed ({at}): {_short(err, 300)}")
+        what = "diverged" if err.startswith("diverged") else "failed"
+        msg = "" if what == "diverged" else f": {_short(err, 300)}"
+        out.append(f"- `{c}`: {n} episode{'s' * (n != 1)} {what} ({at}){msg}")
     return "\n".join(out)
 
 

@@ -10,7 +10,8 @@ every machine; the defaults below are ``suite-v0``'s):
   percentile interval is used.
 * **Overall** (per controller): for each seed, the mean over the suite's cells; then the mean
   and bootstrap interval of those per-seed values across seeds. Every cell weighs the same.
-* **Failure share**: episodes that raised or diverged, over the episodes planned.
+* **Failure share**: episodes that raised or diverged, over the episodes planned. The metrics
+  of a diverged episode are left out of the means (its trace holds NaNs), its score is 0.
 * **Ranking** (safety first, lexicographic with tolerances): failure share (lower), then the
   true port energy held (``energy_true_min``, J, closer to 0 better), then actuator-limit
   violations (``violation_share``, then ``violation_impulse`` N·m·s), then transparency
@@ -303,7 +304,8 @@ class Scores:
             ``metrics`` ({name: Stat}, overall), ``failure_share``, ``episodes``, ``failed``,
             ``diverged``.
         cells: ``{controller: {"scenario/device": {metric: Stat}}}``, incl. ``composite``.
-        errors: One ``{controller, scenario, device, seed, error}`` per episode that raised.
+        errors: One ``{controller, scenario, device, seed, error, kind}`` per episode that
+            raised (``kind="error"``), diverged (``"diverged"``) or is missing (``"missing"``).
         controller_errors: ``{controller: message}`` for controllers that could not be run.
         ranking_keys: The ranking keys used.
     """
@@ -404,6 +406,7 @@ def score(
                             "device": e.device,
                             "seed": s,
                             "error": "not run",
+                            "kind": "missing",
                         }
                     )
                     comp[ei, si] = 0.0
@@ -418,13 +421,25 @@ def score(
                             "device": e.device,
                             "seed": s,
                             "error": r.get("error") or "no metrics",
+                            "kind": "error",
                         }
                     )
                     comp[ei, si] = 0.0
                     continue
-                cube[:, ei, si] = [_num(met.get(m)) for m in names]
-                if met.get("diverged", 0.0):
+                if not met.get("diverged", 0.0):  # a diverged trace's numbers mean nothing
+                    cube[:, ei, si] = [_num(met.get(m)) for m in names]
+                else:
                     diverged += 1
+                    errors.append(
+                        {
+                            "controller": c,
+                            "scenario": e.scenario,
+                            "device": e.device,
+                            "seed": s,
+                            "error": "diverged (MuJoCo instability or non-finite state)",
+                            "kind": "diverged",
+                        }
+                    )
                 comp[ei, si] = composite_score({k: _num(v) for k, v in met.items()}, p["composite"])
             idx = [seeds.index(s) for s in e.seeds]
             rows_ = np.vstack([cube[:, ei, idx], comp[ei, idx][None, :]])
