@@ -1,0 +1,27 @@
+"""The leaderboard: score passivity controllers on a versioned scenario suite.
+
+Modules: :mod:`.suite` (suites as data in ``envs/``), :mod:`.runner` (parallel local processes,
+resumable results file), :mod:`.ray_backend` (optional), :mod:`.scoring` (bootstrap intervals,
+safety-first ranking, composite score), :mod:`.report` (Markdown, CSV, JSON, figures),
+:mod:`.bench` (episodes per minute), :mod:`.cli` (``haptic-gym leaderboard``) and
+:mod:`.testing` (a physics-free episode and misbehaving controllers for tests).
+See ``docs/leaderboard.md``.
+
+Example:
+    >>> from haptic_gym.leaderboard import load_suite
+    >>> load_suite("suite-v0").version
+    0
+"""
+
+from haptic_gym.leaderboard.runner import RunResult, run_leaderboard
+from haptic_gym.leaderboard.suite import Episode, Suite, SuiteEntry, SuiteError, load_suite
+
+__all__ = [
+    "Episode",
+    "RunResult",
+    "Suite",
+    "SuiteEntry",
+    "SuiteError",
+    "load_suite",
+    "run_leaderboard",
+]
