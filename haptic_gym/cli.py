@@ -92,6 +92,9 @@ def build_parser() -> argparse.ArgumentParser:
     from haptic_gym.leaderboard.cli import add_leaderboard_parser
 
     add_leaderboard_parser(sub)
+    from haptic_gym.operators.cli import add_train_parser
+
+    add_train_parser(sub)
     return p
 
 

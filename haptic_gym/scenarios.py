@@ -1,6 +1,11 @@
 """Scenarios: an operator, a device setting and a duration on the active wall; one episode each.
 
 ``run_episode`` is what the leaderboard, ``haptic-gym run`` and the notebook call.
+
+Besides the scripted scenarios, every shipped trained operator (``haptic_gym.agent_zoo``, see
+:mod:`haptic_gym.operators.trained`) is a scenario named ``agent:<name>``, with the device
+setting and episode length it was trained with. Listing them reads only the JSON model cards;
+running one needs the ``rl`` extra (torch, stable-baselines3).
 """
 
 from __future__ import annotations
@@ -29,7 +34,8 @@ class Scenario:
 
     Attributes:
         name: Scenario name.
-        operator: Scripted operator name (:data:`haptic_gym.operators.SCRIPTED`).
+        operator: Scripted operator name (:data:`haptic_gym.operators.SCRIPTED`), or
+            ``agent:<name>`` for a shipped trained operator.
         duration: Default episode length (s).
         device: Default device setting (:data:`DEVICE_SETTINGS`).
         operator_kwargs: Operator parameters.
@@ -89,6 +95,37 @@ SCENARIOS: dict[str, Scenario] = {
 }
 
 
+#: Prefix of the scenarios (and operators) that are shipped trained agents.
+AGENT_PREFIX = "agent:"
+#: The scripted scenarios alone (those of suite-v0).
+SCRIPTED_SCENARIOS: dict[str, Scenario] = dict(SCENARIOS)
+
+
+def _agent_scenarios() -> dict[str, Scenario]:
+    """``agent:<name>`` scenarios of the shipped agents (from their model cards)."""
+    try:
+        from haptic_gym.operators.trained import list_agents, shipped_card
+    except ImportError:  # pragma: no cover - the zoo ships with the package
+        return {}
+    out = {}
+    for name in list_agents():
+        card = shipped_card(name)
+        env = card.get("env", {})
+        full = AGENT_PREFIX + name
+        out[full] = Scenario(
+            full,
+            full,
+            float(env.get("episode_seconds", 2.0)),
+            device=str(env.get("device", "equal")),
+            env_kwargs={"operator_rate": float(env.get("operator_rate", 250.0))},
+            description=str(card.get("description", "")),
+        )
+    return out
+
+
+SCENARIOS.update(_agent_scenarios())
+
+
 def get_scenario(name: str) -> Scenario:
     """A scenario by name.
 
@@ -127,9 +164,14 @@ def make_scenario_env(
     kw.update(env_overrides)
     kw["episode_seconds"] = sc.duration if duration is None else float(duration)
     env = HapticWallEnv(controller=controller, observer=observer, record_trace=True, **kw)
-    op = make_operator(
-        sc.operator, dt=env.dt, hand_stiffness=env.loop.hand.stiffness, **sc.operator_kwargs
-    )
+    if sc.operator.startswith(AGENT_PREFIX):
+        from haptic_gym.operators.trained import load_agent
+
+        op = load_agent(sc.operator[len(AGENT_PREFIX) :], **sc.operator_kwargs)
+    else:
+        op = make_operator(
+            sc.operator, dt=env.dt, hand_stiffness=env.loop.hand.stiffness, **sc.operator_kwargs
+        )
     return env, op
 
 
@@ -149,17 +191,31 @@ def run_scenario(
     the operator's generator, so the two never share a stream.
     """
     env, op = make_scenario_env(controller, scenario, device, duration, observer, **env_overrides)
+    return rollout(env, op, seed, progress=progress, label=scenario)
+
+
+def rollout(
+    env: Any, operator: Any, seed: int = 0, progress: bool = False, label: str = ""
+) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """One episode of ``operator`` in ``env`` (a ``HapticWallEnv`` recording its trace).
+
+    ``seed`` is split (``numpy.random.SeedSequence``) into the env's reset seed and the
+    operator's generator, so the two never share a stream. The env is closed afterwards.
+
+    Returns:
+        The per-tick trace and the last ``info``.
+    """
     env_seed, op_seed = np.random.SeedSequence(int(seed)).generate_state(2)
     obs, info = env.reset(seed=int(env_seed))
-    op.reset(np.random.default_rng(int(op_seed)))
+    operator.reset(np.random.default_rng(int(op_seed)))
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=env.max_steps, unit="step", desc=f"{scenario}", leave=False)
+        bar = tqdm(total=env.max_steps, unit="step", desc=label, leave=False)
     state = None
     for k in range(env.max_steps):
-        action, state = op.predict(obs, state, k == 0, True)
+        action, state = operator.predict(obs, state, k == 0, True)
         obs, _r, terminated, truncated, info = env.step(action)
         if bar is not None:
             bar.update()

@@ -1,0 +1,147 @@
+"""``haptic-gym train-operator`` and ``haptic-gym eval-operator``.
+
+Added to the main parser by :func:`add_train_parser` (see :mod:`haptic_gym.cli`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+
+def _train(args: argparse.Namespace) -> int:
+    try:
+        from haptic_gym.operators.training import (
+            benchmark_training,
+            format_benchmark,
+            train_operator,
+        )
+    except ImportError as exc:  # pragma: no cover - needs the rl extra
+        print(f"haptic-gym train-operator: needs the rl extra ({exc})", file=sys.stderr)
+        return 2
+    if args.benchmark:
+        rows = benchmark_training(timesteps=args.timesteps, against=args.against)
+        print(format_benchmark(rows))
+        return 0
+    if args.out is None:
+        print("haptic-gym train-operator: error: --out is required", file=sys.stderr)
+        return 2
+    try:
+        res = train_operator(
+            args.against,
+            algo=args.algo,
+            mode=args.mode,
+            timesteps=args.timesteps,
+            seed=args.seed,
+            out=args.out,
+            name=args.name,
+            tensorboard=args.tensorboard,
+            device=args.device,
+            episode_seconds=args.episode_seconds,
+            n_envs=args.n_envs,
+            vec=args.vec,
+            threads=None if args.threads == 0 else args.threads,
+            eval_every=args.eval_every,
+            eval_episodes=args.eval_episodes,
+            progress=not args.no_progress,
+        )
+    except (ValueError, ImportError) as exc:
+        print(f"haptic-gym train-operator: error: {exc}", file=sys.stderr)
+        return 2
+    print(
+        f"trained {res.card.get('name')}: {res.steps_per_s:.0f} env steps/s, "
+        f"{res.wall_time_s:.0f} s; card {res.card_path}"
+    )
+    if res.evaluations:
+        print("last evaluation: " + json.dumps(res.evaluations[-1]))
+    for pc, scores in res.card.get("scores", {}).items():
+        print(f"scores against {pc}: " + json.dumps(scores))
+    return 0
+
+
+def _eval(args: argparse.Namespace) -> int:
+    from haptic_gym.operators.trained import (
+        UnsafeCheckpointError,
+        list_agents,
+        load_agent,
+        load_operator,
+    )
+    from haptic_gym.operators.training import evaluate_operator
+
+    try:
+        if args.operator in list_agents():
+            op = load_agent(args.operator)
+        else:
+            op = load_operator(args.operator, trust=args.trust_checkpoint)
+    except UnsafeCheckpointError as exc:
+        print(f"haptic-gym eval-operator: refused: {exc}", file=sys.stderr)
+        return 2
+    except (ValueError, OSError) as exc:
+        print(f"haptic-gym eval-operator: error: {exc}", file=sys.stderr)
+        return 2
+    seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
+    out = {}
+    for pc in args.controllers.split(","):
+        out[pc] = evaluate_operator(op, pc, args.device, seeds, args.duration)
+    if args.json:
+        print(json.dumps(out, indent=2))
+        return 0
+    keys = list(next(iter(out.values())))
+    print("| controller | " + " | ".join(keys) + " |")
+    print("|---|" + "---:|" * len(keys))
+    for pc, m in out.items():
+        print(f"| {pc} | " + " | ".join(f"{m[k]:.4g}" for k in keys) + " |")
+    return 0
+
+
+def add_train_parser(sub: argparse._SubParsersAction) -> None:
+    """Add ``train-operator`` and ``eval-operator`` to the ``haptic-gym`` subparsers."""
+    t = sub.add_parser(
+        "train-operator",
+        help="train an RL operator (adversary / anisotropic explorer) against a PC",
+        description="Train a PPO or SAC operator on HapticWall-v0 (active wall) against one "
+        "passivity controller and write it in the safe format (card .json + .pth), plus "
+        "SB3's model.zip and evaluations.json.",
+    )
+    t.add_argument("--against", required=True, help="passivity controller to train against")
+    t.add_argument("--algo", default="ppo", choices=["ppo", "sac"])
+    t.add_argument("--mode", default="adversarial", choices=["adversarial", "anisotropic"])
+    t.add_argument("--timesteps", type=int, default=100_000, help="env steps (4 ms each)")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--out", default=None, help="output directory")
+    t.add_argument("--name", default=None, help="agent name (default <mode>-<pc>-<algo>-s<seed>)")
+    t.add_argument("--tensorboard", default=None, help="TensorBoard log directory")
+    t.add_argument("--device", default="equal", help="device setting of the training env")
+    t.add_argument("--episode-seconds", type=float, default=2.0, help="episode length (s)")
+    t.add_argument("--n-envs", type=int, default=2, help="training envs (default 2)")
+    t.add_argument("--vec", default="dummy", choices=["dummy", "subproc"])
+    t.add_argument("--threads", type=int, default=1, help="torch threads (0 = torch default)")
+    t.add_argument("--eval-every", type=int, default=None, help="env steps between evaluations")
+    t.add_argument("--eval-episodes", type=int, default=2)
+    t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.add_argument(
+        "--benchmark",
+        action="store_true",
+        help="measure training env-steps/s of the vec-env/thread setups instead of training",
+    )
+    t.set_defaults(func=_train)
+
+    e = sub.add_parser(
+        "eval-operator",
+        help="score a trained operator against PCs",
+        description="Run scenario episodes of a trained operator (a shipped agent name, a "
+        "card .json or an SB3 .zip) against passivity controllers and print the metrics.",
+    )
+    e.add_argument("operator", help="shipped agent name, card .json, or SB3 .zip")
+    e.add_argument("--controllers", default="prioritized-box", help="comma-separated PCs")
+    e.add_argument("--device", default="equal")
+    e.add_argument("--duration", type=float, default=2.0, help="episode length (s)")
+    e.add_argument("--seeds", default="0,1,2", help="comma-separated seeds")
+    e.add_argument("--json", action="store_true")
+    e.add_argument(
+        "--trust-checkpoint",
+        action="store_true",
+        help="allow loading an SB3 .zip (unpickles: can run code; only for trusted files)",
+    )
+    e.set_defaults(func=_eval)

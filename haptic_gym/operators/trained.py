@@ -1,0 +1,460 @@
+"""Trained operators: SB3 policies behind the :class:`~haptic_gym.operators.base.Operator` protocol.
+
+Shipped agents (``haptic_gym.agent_zoo``, the repository's ``agents/``) are stored in this
+project's own *safe format*, two files per agent:
+
+* ``<name>.json``, the model card: algorithm, network shape, observation scaling, the env it
+  was trained in (PC, reward mode, device), timesteps, seed, library versions, its scores and
+  the SHA-256 of the weights;
+* ``<name>.pth``, the policy's ``state_dict``, read with ``torch.load(..., weights_only=True)``
+  (tensors only, no pickle of arbitrary objects) into an SB3 policy rebuilt from the card.
+
+A stable-baselines3 ``.zip`` (what ``model.save`` writes) unpickles Python objects on load,
+which can run arbitrary code. :func:`load_operator` refuses such a file with an
+:class:`UnsafeCheckpointWarning` unless the caller passes ``trust=True`` (CLI:
+``--trust-checkpoint``); :func:`export_agent` converts a model to the safe format.
+
+Example:
+    >>> from haptic_gym.operators.trained import list_agents, load_agent
+    >>> op = load_agent(list_agents()[0])  # doctest: +SKIP
+    >>> action, _ = op.predict(obs)  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import warnings
+import zipfile
+from collections.abc import Mapping, Sequence
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "CARD_FORMAT",
+    "OBS_CENTER",
+    "OBS_SCALE",
+    "TrainedOperator",
+    "UnsafeCheckpointError",
+    "UnsafeCheckpointWarning",
+    "agent_card",
+    "export_agent",
+    "list_agents",
+    "load_agent",
+    "load_operator",
+    "scale_observation",
+]
+
+#: ``format`` field of a model card written by :func:`export_agent`.
+CARD_FORMAT = "haptic-gym-agent/1"
+#: Observation centre the policies see (obs − centre) / scale: home (0, 0, −0.15) m for the
+#: handle and target positions, 0 for velocities (m/s), forces (N) and the contact flag.
+OBS_CENTER: tuple[float, ...] = (
+    0.0,
+    0.0,
+    -0.15,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    0.0,
+    -0.15,
+    0.0,
+)
+#: Observation scale: 0.05 m positions, 0.5 m/s velocities, 20 N forces, contact flag 1.
+OBS_SCALE: tuple[float, ...] = (0.05,) * 3 + (0.5,) * 3 + (20.0,) * 3 + (0.05,) * 3 + (1.0,)
+
+_ACTIVATIONS = ("tanh", "relu")
+
+
+class UnsafeCheckpointWarning(UserWarning):
+    """Loading this checkpoint unpickles Python objects, which can run arbitrary code."""
+
+
+class UnsafeCheckpointError(PermissionError):
+    """An unpickling checkpoint was not loaded because the caller did not opt in."""
+
+
+def scale_observation(
+    obs: np.ndarray,
+    center: Sequence[float] = OBS_CENTER,
+    scale: Sequence[float] = OBS_SCALE,
+) -> np.ndarray:
+    """The policy's view of a ``HapticWall-v0`` observation: ``(obs - center) / scale``.
+
+    Args:
+        obs: Observation(s), shape ``(13,)`` or ``(n, 13)`` (units of the env's table).
+        center: Per-entry centre (same units).
+        scale: Per-entry scale (same units), > 0.
+
+    Returns:
+        Dimensionless float32 array of the same shape.
+    """
+    o = np.asarray(obs, dtype=np.float64)
+    return ((o - np.asarray(center)) / np.asarray(scale)).astype(np.float32)
+
+
+def _spaces(card: Mapping[str, Any]):
+    from gymnasium import spaces
+
+    n = len(card["observation"]["center"])
+    obs_space = spaces.Box(-np.inf, np.inf, shape=(n,), dtype=np.float32)
+    act_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
+    return obs_space, act_space
+
+
+def _activation(name: str):
+    import torch.nn as nn
+
+    if name not in _ACTIVATIONS:
+        raise ValueError(f"unknown activation {name!r}; known: {', '.join(_ACTIVATIONS)}")
+    return nn.Tanh if name == "tanh" else nn.ReLU
+
+
+def build_policy(card: Mapping[str, Any]):
+    """An untrained SB3 policy with the architecture the card describes.
+
+    Args:
+        card: Model card (``algo`` ``"ppo"`` or ``"sac"``, ``policy.net_arch``,
+            ``policy.activation``, ``policy.log_std_init``).
+
+    Raises:
+        ValueError: for an unknown algorithm or activation.
+    """
+    algo = card.get("algo")
+    pol = card.get("policy", {})
+    obs_space, act_space = _spaces(card)
+    net_arch = [int(v) for v in pol.get("net_arch", [64, 64])]
+    act = _activation(str(pol.get("activation", "tanh")))
+
+    def lr(_progress: float) -> float:
+        return 0.0
+
+    if algo == "ppo":
+        from stable_baselines3.common.policies import ActorCriticPolicy
+
+        return ActorCriticPolicy(
+            obs_space,
+            act_space,
+            lr,
+            net_arch={"pi": net_arch, "vf": net_arch},
+            activation_fn=act,
+            log_std_init=float(pol.get("log_std_init", 0.0)),
+        )
+    if algo == "sac":
+        from stable_baselines3.sac.policies import SACPolicy
+
+        return SACPolicy(obs_space, act_space, lr, net_arch=net_arch, activation_fn=act)
+    raise ValueError(f"unknown algo {algo!r}; known: ppo, sac")
+
+
+class TrainedOperator:
+    """An SB3 policy as an :class:`~haptic_gym.operators.base.Operator`.
+
+    The policy sees :func:`scale_observation` of the env's observation and returns the
+    hand-target velocity in units of the env's ``max_target_speed`` (the action box
+    ``[-1, 1]³`` bounds the hand speed). Deterministic actions are the policy's mean action.
+
+    Args:
+        policy: An SB3 ``BasePolicy`` (``ActorCriticPolicy`` or ``SACPolicy``).
+        center: Observation centre (see :data:`OBS_CENTER`).
+        scale: Observation scale (see :data:`OBS_SCALE`).
+        name: Agent name.
+        card: The model card (kept for reference; ``{}`` if none).
+        num_threads: ``torch.set_num_threads`` at construction (1 is fastest for a small MLP
+            on one observation and keeps parallel leaderboard workers from oversubscribing);
+            ``None`` leaves torch's setting alone.
+    """
+
+    def __init__(
+        self,
+        policy: Any,
+        center: Sequence[float] = OBS_CENTER,
+        scale: Sequence[float] = OBS_SCALE,
+        name: str = "",
+        card: Mapping[str, Any] | None = None,
+        num_threads: int | None = 1,
+    ) -> None:
+        import torch
+
+        if num_threads is not None:
+            torch.set_num_threads(int(num_threads))
+        self.policy = policy
+        self.policy.set_training_mode(False)
+        self.center = np.asarray(center, dtype=np.float64)
+        self.scale = np.asarray(scale, dtype=np.float64)
+        if self.center.shape != self.scale.shape or np.any(self.scale <= 0):
+            raise ValueError("center and scale must have the same shape and scale must be > 0")
+        self.name = name
+        self.card: dict[str, Any] = dict(card or {})
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Start an episode. The policy has no memory; a stochastic ``predict`` samples from
+        torch's global generator, which is seeded here from ``rng`` so that the episode's
+        randomness still comes from ``rng`` alone."""
+        import torch
+
+        torch.manual_seed(int(rng.integers(0, 2**63 - 1)))
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        """The action for one observation (shape ``(3,)``) or a batch (``(n, 3)``), float32."""
+        obs = np.asarray(observation, dtype=np.float64)
+        if obs.shape[-1:] != self.center.shape:
+            raise ValueError(
+                f"expected observations with {self.center.shape[0]} entries, got {obs.shape}"
+            )
+        action, _ = self.policy.predict(
+            scale_observation(obs, self.center, self.scale), deterministic=deterministic
+        )
+        return np.asarray(action, dtype=np.float32), state
+
+
+# ---------------------------------------------------------------------- safe format
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def versions() -> dict[str, str]:
+    """Versions of the libraries a card records (python, torch, SB3, gymnasium, numpy,
+    mujoco, haptic_gym)."""
+    import platform
+
+    import gymnasium
+    import mujoco
+    import stable_baselines3
+    import torch
+
+    import haptic_gym
+
+    return {
+        "python": platform.python_version(),
+        "torch": torch.__version__,
+        "stable_baselines3": stable_baselines3.__version__,
+        "gymnasium": gymnasium.__version__,
+        "numpy": np.__version__,
+        "mujoco": mujoco.__version__,
+        "haptic_gym": haptic_gym.__version__,
+    }
+
+
+def export_agent(
+    model: Any,
+    out_dir: str | Path,
+    name: str,
+    card: Mapping[str, Any] | None = None,
+) -> Path:
+    """Write a trained SB3 model in the safe format: ``<name>.json`` + ``<name>.pth``.
+
+    Args:
+        model: A trained ``PPO`` or ``SAC`` model (or anything with ``.policy``), trained on
+            :func:`scale_observation`-scaled observations.
+        out_dir: Directory to write to (created).
+        name: Agent name (file stem); letters, digits, ``-`` and ``_``.
+        card: Extra card fields (env, training, scores, ...); ``algo`` and ``policy`` are
+            taken from the model unless given.
+
+    Returns:
+        Path of the card (``<name>.json``).
+    """
+    import torch
+
+    if not name or not all(c.isalnum() or c in "-_" for c in name):
+        raise ValueError(f"agent name must be letters, digits, '-' or '_', got {name!r}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    policy = model.policy
+    c: dict[str, Any] = dict(card or {})
+    if "algo" not in c:
+        c["algo"] = type(model).__name__.lower()
+    if "policy" not in c:
+        c["policy"] = policy_spec(policy)
+    c.setdefault("observation", {"center": list(OBS_CENTER), "scale": list(OBS_SCALE)})
+    c.setdefault("versions", versions())
+    c["format"] = CARD_FORMAT
+    c["name"] = name
+    weights = out / f"{name}.pth"
+    state = {k: v.detach().cpu().clone() for k, v in policy.state_dict().items()}
+    torch.save(state, weights)
+    c["weights"] = weights.name
+    c["weights_sha256"] = _sha256(weights)
+    c["weights_bytes"] = weights.stat().st_size
+    path = out / f"{name}.json"
+    path.write_text(json.dumps(c, indent=2) + "\n", encoding="utf-8")
+    return path
+
+
+def policy_spec(policy: Any) -> dict[str, Any]:
+    """The card's ``policy`` entry of an SB3 policy: ``net_arch`` (hidden sizes),
+    ``activation`` and, for PPO, ``log_std_init``."""
+    import torch.nn as nn
+
+    arch = policy.net_arch
+    if isinstance(arch, dict):
+        pi, vf = list(arch.get("pi", [])), list(arch.get("vf", []))
+        if pi != vf:
+            raise ValueError(f"the safe format needs equal pi and vf sizes, got {arch}")
+        arch = pi
+    act_fn = getattr(policy, "activation_fn", None) or policy.net_args["activation_fn"]
+    if act_fn is nn.Tanh:
+        act = "tanh"
+    elif act_fn is nn.ReLU:
+        act = "relu"
+    else:
+        raise ValueError(f"the safe format supports tanh and relu activations, got {act_fn}")
+    spec: dict[str, Any] = {"net_arch": [int(v) for v in arch], "activation": act}
+    if hasattr(policy, "log_std_init"):
+        spec["log_std_init"] = float(policy.log_std_init)
+    return spec
+
+
+def agent_card(path: str | Path) -> dict[str, Any]:
+    """Read and check a model card.
+
+    Raises:
+        ValueError: if the file is not a card of :data:`CARD_FORMAT`.
+    """
+    p = Path(path)
+    card = json.loads(p.read_text(encoding="utf-8"))
+    if not isinstance(card, dict) or card.get("format") != CARD_FORMAT:
+        raise ValueError(f"{p}: not a haptic-gym agent card (format {CARD_FORMAT!r})")
+    return card
+
+
+def _load_safe(card_path: Path, num_threads: int | None) -> TrainedOperator:
+    import torch
+
+    card = agent_card(card_path)
+    weights = card_path.with_name(card.get("weights", card_path.stem + ".pth"))
+    if not weights.is_file():
+        raise FileNotFoundError(f"{card_path}: weights file {weights.name} is missing")
+    digest = card.get("weights_sha256")
+    if digest is not None and _sha256(weights) != digest:
+        raise ValueError(f"{weights}: SHA-256 does not match the card (corrupted or replaced)")
+    state = torch.load(weights, map_location="cpu", weights_only=True)
+    policy = build_policy(card)
+    policy.load_state_dict(state)
+    obs = card["observation"]
+    return TrainedOperator(
+        policy, obs["center"], obs["scale"], card.get("name", card_path.stem), card, num_threads
+    )
+
+
+def _zip_algo(path: Path) -> str:
+    """``"ppo"`` or ``"sac"`` from an SB3 zip's ``data`` JSON, read without unpickling."""
+    with zipfile.ZipFile(path) as zf:
+        data = json.loads(zf.read("data"))
+    module = str(data.get("policy_class", {}).get("__module__", ""))
+    if module.startswith("stable_baselines3.sac"):
+        return "sac"
+    if module.startswith("stable_baselines3.common.policies"):
+        return "ppo"
+    raise ValueError(f"{path}: cannot tell the algorithm of this SB3 zip ({module!r})")
+
+
+def load_operator(
+    path: str | Path,
+    trust: bool = False,
+    algo: str | None = None,
+    num_threads: int | None = 1,
+) -> TrainedOperator:
+    """Load a trained operator from a model card (safe) or an SB3 ``.zip`` (unpickles).
+
+    Args:
+        path: ``<name>.json`` card (with ``<name>.pth`` next to it), or an SB3 ``.zip``.
+        trust: Opt in to unpickling a ``.zip``; only for files from a source you trust.
+        algo: ``"ppo"`` or ``"sac"`` for a ``.zip`` (default: read from the zip's metadata).
+        num_threads: See :class:`TrainedOperator`.
+
+    Returns:
+        The operator. A ``.zip`` is assumed to have been trained on
+        :func:`scale_observation` with the default centre and scale (what
+        ``haptic-gym train-operator`` does).
+
+    Raises:
+        UnsafeCheckpointError: for a ``.zip`` without ``trust=True`` (after an
+            :class:`UnsafeCheckpointWarning`): nothing was unpickled.
+        ValueError, FileNotFoundError: for a bad card or missing weights.
+    """
+    p = Path(path)
+    if p.suffix == ".zip":
+        if not trust:
+            msg = (
+                f"{p} is a stable-baselines3 zip: loading it unpickles Python objects, which "
+                "can run arbitrary code. Pass trust=True (CLI: --trust-checkpoint) only if you "
+                "trust its source, or convert it once with "
+                "haptic_gym.operators.trained.export_agent to the safe card + .pth format."
+            )
+            warnings.warn(msg, UnsafeCheckpointWarning, stacklevel=2)
+            raise UnsafeCheckpointError(msg)
+        kind = algo or _zip_algo(p)
+        if kind == "ppo":
+            from stable_baselines3 import PPO as Algo
+        elif kind == "sac":
+            from stable_baselines3 import SAC as Algo
+        else:
+            raise ValueError(f"unknown algo {kind!r}; known: ppo, sac")
+        model = Algo.load(p, device="cpu")
+        return TrainedOperator(model.policy, name=p.stem, num_threads=num_threads)
+    if p.is_dir():
+        cards = sorted(p.glob("*.json"))
+        cards = [c for c in cards if _is_card(c)]
+        if len(cards) != 1:
+            raise ValueError(f"{p}: expected exactly one agent card, found {len(cards)}")
+        p = cards[0]
+    return _load_safe(p, num_threads)
+
+
+def _is_card(path: Path) -> bool:
+    try:
+        agent_card(path)
+    except (ValueError, OSError):
+        return False
+    return True
+
+
+# ---------------------------------------------------------------------- shipped agents
+def _zoo() -> Path:
+    return Path(str(resources.files("haptic_gym.agent_zoo")))
+
+
+def list_agents() -> list[str]:
+    """Names of the shipped agents (cards in ``haptic_gym.agent_zoo``), sorted."""
+    try:
+        zoo = _zoo()
+    except ModuleNotFoundError:  # pragma: no cover - the package is always installed with us
+        return []
+    return sorted(p.stem for p in zoo.glob("*.json") if _is_card(p))
+
+
+def shipped_card(name: str) -> dict[str, Any]:
+    """The model card of a shipped agent.
+
+    Raises:
+        ValueError: for an unknown name (the message lists the shipped ones).
+    """
+    path = _zoo() / f"{name}.json"
+    if not path.is_file():
+        raise ValueError(f"unknown agent {name!r}; shipped agents: {', '.join(list_agents())}")
+    return agent_card(path)
+
+
+def load_agent(name: str, num_threads: int | None = 1) -> TrainedOperator:
+    """A shipped agent by name, through the safe path (card + ``weights_only`` state dict).
+
+    Raises:
+        ValueError: for an unknown name (the message lists the shipped ones).
+    """
+    shipped_card(name)
+    return _load_safe(_zoo() / f"{name}.json", num_threads)
