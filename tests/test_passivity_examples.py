@@ -72,6 +72,16 @@ def test_prioritized_moving_along_the_force(name):
     assert r.dissipated == pytest.approx(3e-4)
 
 
+def test_prioritized_box_sampled():
+    """mass 2e-3: cap 2·2e-3/2e-4 = 20 on both stages. Stage 1: α = 20 (< 150, < 1/p = 100):
+    f_cmd_h = (1 - 20·0.01) f = (0, 0, 8), Ts·20·0.01 = 4e-5 J. Stage 2: α_o = 20 (< 400):
+    -20 v_o = (-1, 0, 0), Ts·20·0.0025 = 1e-5 J. f_cmd = (-1, 0, 8); 2.5e-4 J carried."""
+    r = run("prioritized-box-sampled", mass=2e-3)
+    assert (r.alpha, r.alpha_o) == (pytest.approx(20.0), pytest.approx(20.0))
+    np.testing.assert_allclose(r.f_cmd, [-1.0, 0.0, 8.0], atol=1e-12)
+    assert r.dissipated == pytest.approx(5e-5) and r.residual == pytest.approx(2.5e-4)
+
+
 def test_prioritized_against_the_force_published_vs_box():
     """Pushing into the wall with carried demand: f = (0,0,10), v = (0,0,-0.1), E = -2e-4,
     f_max = (20, 20, 15). p = f·v/fᵀf = -0.01, vᵀFv = 0.01, α_req = 2e-4/(2e-4·0.01) = 100.

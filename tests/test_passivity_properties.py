@@ -41,12 +41,22 @@ def test_energy_balance_and_bounds(name, tick):
     assert np.all(np.isfinite(r.f_cmd))
 
 
+@pytest.mark.parametrize("name", ["prioritized-box", "prioritized-box-sampled"])
 @given(tick=ticks())
-def test_prioritized_box_never_leaves_box_nor_pulls(tick):
+def test_prioritized_box_never_leaves_box_nor_pulls(name, tick):
     f, v, e, m = tick
-    r = PCS["prioritized-box"].dissipate(f, v, e, m)
+    r = PCS[name].dissipate(f, v, e, m)
     assert in_box(r.f_cmd, m)  # exact, no tolerance
     assert not pulls(r.f_cmd, f)
+
+
+@given(tick=ticks())
+def test_sampled_variant_caps_both_dampings_and_never_beats_the_uncapped(tick):
+    f, v, e, m = tick
+    capped = PCS["prioritized-box-sampled"]
+    r = capped.dissipate(f, v, e, m)
+    assert r.alpha <= capped.alpha_cap and r.alpha_o <= capped.alpha_cap
+    assert r.dissipated <= PCS["prioritized-box"].dissipate(f, v, e, m).dissipated * (1 + 1e-9)
 
 
 @given(tick=ticks())

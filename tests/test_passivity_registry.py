@@ -26,6 +26,7 @@ def test_builtin_names_are_exactly_the_documented_ones():
         "reference-direction",
         "prioritized",
         "prioritized-box",
+        "prioritized-box-sampled",
         "qp",
     )
     assert list_controllers()[: len(BUILTIN)] == list(BUILTIN)

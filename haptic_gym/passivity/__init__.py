@@ -21,6 +21,7 @@ from haptic_gym.passivity.controllers import (
     NormLimitedTDPA,
     Prioritized,
     PrioritizedBox,
+    PrioritizedBoxSampled,
     ReferenceDirection,
     SampleTimeTDPA,
 )
@@ -44,6 +45,7 @@ for _cls in (
     ReferenceDirection,
     Prioritized,
     PrioritizedBox,
+    PrioritizedBoxSampled,
     QPController,
 ):
     register_controller(_cls.name, _cls)
@@ -58,6 +60,7 @@ BUILTIN = (
     "reference-direction",
     "prioritized",
     "prioritized-box",
+    "prioritized-box-sampled",
     "qp",
 )
 
@@ -72,6 +75,7 @@ __all__ = [
     "PassivityController",
     "Prioritized",
     "PrioritizedBox",
+    "PrioritizedBoxSampled",
     "QPController",
     "ReferenceDirection",
     "SampleTimeTDPA",

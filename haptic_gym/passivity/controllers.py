@@ -282,6 +282,8 @@ class PrioritizedBox(Prioritized):
 
     name = "prioritized-box"
     summary = "ours: prioritized, with exact ratio-test bounds on the total command (box, no pull)"
+    #: Damping cap of both stages (port units); none here, see ``prioritized-box-sampled``.
+    alpha_cap = _INF
 
     def _k3(self, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
         ts = self.ts
@@ -296,6 +298,8 @@ class PrioritizedBox(Prioritized):
             vfv = fv * p
             if vfv > DIRECTION_EPS * vv and vfv > VV_REST:
                 a = -e / (ts * vfv)
+                if a > self.alpha_cap:
+                    a = self.alpha_cap
                 if p > 0.0:  # shrinking f: no pull needs alpha <= 1/p
                     if a * p > 1.0:
                         a = 1.0 / p
@@ -320,6 +324,8 @@ class PrioritizedBox(Prioritized):
             oo = o0 * o0 + o1 * o1 + o2 * o2
             if oo > DIRECTION_EPS * vv and oo > VV_REST:
                 ao = -e / (ts * oo)
+                if ao > self.alpha_cap:
+                    ao = self.alpha_cap
                 # ratio test on the total command c - ao*o: the side o_i moves towards binds
                 if o0 > 0.0:
                     if ao * o0 > m0 + c0:
@@ -353,6 +359,9 @@ class PrioritizedBox(Prioritized):
         return c0, c1, c2, diss, a, ao
 
     def _amax_high_n(self, ff, fv, p, f, m):
+        return min(self.alpha_cap, self._ratio_high_n(p, f, m))
+
+    def _ratio_high_n(self, p, f, m):
         if p > 0.0:
             return 1.0 / p
         nz = f != 0.0
@@ -364,10 +373,38 @@ class PrioritizedBox(Prioritized):
     def _amax_low_n(self, c, o, m):
         nz = o != 0.0
         if not nz.any():
-            return _INF
+            return self.alpha_cap
         room = m[nz] + np.sign(o[nz]) * c[nz]
         with np.errstate(over="ignore"):
-            return max(0.0, float(np.min(room / np.abs(o[nz]))))
+            return min(self.alpha_cap, max(0.0, float(np.min(room / np.abs(o[nz])))))
 
     def _finish_n(self, c, m):
         return np.clip(c, -m, m)
+
+
+class PrioritizedBoxSampled(PrioritizedBox):
+    """``prioritized-box`` whose two dampings are also capped at ``2·mass/Ts`` (ours).
+
+    The box bounds keep every actuator inside its limit, but a damping computed from the last
+    tick's velocity and held over the next tick overshoots once it exceeds ``2m/Ts`` (the
+    sampled-damper bound of ``tdpa-sample-time``): the motion reverses within the tick and the
+    damper does work on the operator, which the exact observer then asks to dissipate again, a
+    tick-rate limit cycle. This PC applies both bounds: the actuator box (exact, per axis) and
+    the sampled-damper cap (each stage's ``α <= 2m/Ts``).
+
+    Args:
+        mass: Apparent inertia in port units (kg·m² in the joint port, kg in the Cartesian
+            port); default 2e-3 kg·m², as ``tdpa-sample-time``.
+        ts: Sample time (s).
+        observer: Observer form.
+    """
+
+    name = "prioritized-box-sampled"
+    summary = "ours: prioritized-box with each damping also capped at 2 m / Ts"
+
+    def __init__(self, mass: float = 2e-3, ts: float = 2e-4, observer: str = "displacement"):
+        super().__init__(ts=ts, observer=observer)
+        if not (math.isfinite(mass) and mass > 0):
+            raise ValueError(f"mass must be a finite inertia > 0 (port units), got {mass!r}")
+        self.mass = float(mass)
+        self.alpha_cap = 2.0 * self.mass / self.ts
