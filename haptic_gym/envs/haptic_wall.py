@@ -67,10 +67,11 @@ COST_TERMS = ("hand_force", "workspace", "divergence")
 OSCILLATION_FORCE_FLOOR = 1.0
 #: Joint-speed ratio (dominant / next) at which the anisotropy term saturates.
 ANISOTROPY_RATIO = 3.0
-#: Dominant joint speed at which the anisotropy term saturates (rad/s).
-ANISOTROPY_SPEED = 1.0
+#: Dominant joint speed at which the anisotropy term saturates (rad/s); the handle moves
+#: slowly in contact on the active wall (the PCs' dissipation resists the hand), so this is low.
+ANISOTROPY_SPEED = 0.2
 #: Wall-plane distance from the recent mean contact point at which diversity saturates (m).
-DIVERSITY_DISTANCE = 0.02
+DIVERSITY_DISTANCE = 0.005
 #: Time constant of that recent mean (exponential moving average, s).
 DIVERSITY_TAU = 0.5
 
@@ -170,10 +171,11 @@ class HapticWallEnv(gym.Env):
 
     * ``contact``: ``w · c``;
     * ``anisotropy``: ``w · c · clip((r - 1) / (R - 1), 0, 1) · min(1, |q̇|₁ / q̇_ref)``, where
-      ``|q̇|₁ >= |q̇|₂`` are the two fastest joint speeds of the loop's velocity estimate at
-      the step's end (rad/s), ``r = |q̇|₁ / |q̇|₂``, ``R = 3`` (:data:`ANISOTROPY_RATIO`) and
-      ``q̇_ref = 1 rad/s`` (:data:`ANISOTROPY_SPEED`);
-    * ``diversity``: ``w · c · min(1, d / 0.02 m)`` while in contact, ``d`` the wall-plane
+      ``|q̇|₁ >= |q̇|₂`` are the two fastest mean joint speeds over the step (encoder angle
+      change / step duration, rad/s: the average filters the contact chatter),
+      ``r = |q̇|₁ / |q̇|₂``, ``R = 3`` (:data:`ANISOTROPY_RATIO`) and ``q̇_ref = 0.2 rad/s``
+      (:data:`ANISOTROPY_SPEED`);
+    * ``diversity``: ``w · c · min(1, d / 5 mm)`` while in contact, ``d`` the wall-plane
       (x, y) distance (m) of the handle from an exponential moving average (time constant
       0.5 s) of its past contact positions: it pays for moving over the wall, not for
       settling;
@@ -430,6 +432,7 @@ class HapticWallEnv(gym.Env):
         clipped = bool(np.any(np.abs(v_ok - v) > 1e-12))
         loop.set_target_velocity(tuple(v_ok.tolist()))
         e0 = loop.energy_true
+        q0 = loop._q_enc
         loop.run(self.ticks_per_step)
         self._steps += 1
         n = max(loop.run_ticks, 1)
@@ -438,7 +441,7 @@ class HapticWallEnv(gym.Env):
         f_hand = self._hand_force()
         fmag = float(np.linalg.norm(f_hand)) if np.all(np.isfinite(f_hand)) else 0.0
         obs = self._observation()
-        terms = self._reward_terms(e0, n, fmag, obs)
+        terms = self._reward_terms(e0, q0, n, fmag, obs)
         reward = 0
         for k in REWARD_TERMS:
             reward += terms[k]
@@ -476,12 +479,18 @@ class HapticWallEnv(gym.Env):
 
     # ------------------------------------------------------------------ reward
     def _reward_terms(
-        self, e0: float, n: int, hand_force: float, obs: np.ndarray
+        self,
+        e0: float,
+        q0: Sequence[float],
+        n: int,
+        hand_force: float,
+        obs: np.ndarray,
     ) -> dict[str, float]:
         """The weighted reward terms of the step just run (see the class docstring).
 
         Args:
             e0: True port energy at the start of the step (J).
+            q0: Encoder joint angles at the start of the step (rad).
             n: Ticks run this step (>= 1).
             hand_force: Magnitude of the hand's force on the handle (N).
             obs: The observation after the step.
@@ -504,7 +513,10 @@ class HapticWallEnv(gym.Env):
         if "contact" in on:
             t["contact"] = w["contact"] * share
         if "anisotropy" in on and share > 0.0:
-            qd = sorted((abs(v) for v in loop._vel), reverse=True)
+            dt = n * TS
+            qd = sorted(
+                (abs(b - a) / dt for a, b in zip(q0, loop._q_enc, strict=True)), reverse=True
+            )
             if math.isfinite(qd[0]) and qd[0] > 0.0:
                 ratio = qd[0] / max(qd[1], 1e-9)
                 grade = min(max((ratio - 1.0) / (ANISOTROPY_RATIO - 1.0), 0.0), 1.0)

@@ -28,6 +28,12 @@ def _train(args: argparse.Namespace) -> int:
         print("haptic-gym train-operator: error: --out is required", file=sys.stderr)
         return 2
     try:
+        weights = {}
+        for item in args.weight:
+            term, sep, val = item.partition("=")
+            if not sep:
+                raise ValueError(f"--weight takes TERM=VALUE, got {item!r}")
+            weights[term.strip()] = float(val)
         res = train_operator(
             args.against,
             algo=args.algo,
@@ -39,6 +45,7 @@ def _train(args: argparse.Namespace) -> int:
             tensorboard=args.tensorboard,
             device=args.device,
             episode_seconds=args.episode_seconds,
+            reward_weights=weights or None,
             n_envs=args.n_envs,
             vec=args.vec,
             threads=None if args.threads == 0 else args.threads,
@@ -114,7 +121,14 @@ def add_train_parser(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--tensorboard", default=None, help="TensorBoard log directory")
     t.add_argument("--device", default="equal", help="device setting of the training env")
     t.add_argument("--episode-seconds", type=float, default=2.0, help="episode length (s)")
-    t.add_argument("--n-envs", type=int, default=2, help="training envs (default 2)")
+    t.add_argument("--n-envs", type=int, default=4, help="training envs (default 4)")
+    t.add_argument(
+        "--weight",
+        action="append",
+        default=[],
+        metavar="TERM=W",
+        help="reward-term weight, e.g. --weight violation=2 (repeatable)",
+    )
     t.add_argument("--vec", default="dummy", choices=["dummy", "subproc"])
     t.add_argument("--threads", type=int, default=1, help="torch threads (0 = torch default)")
     t.add_argument("--eval-every", type=int, default=None, help="env steps between evaluations")

@@ -8,9 +8,10 @@ box bounds the hand-target speed (1 m/s), the hand is the env's passive impedanc
 hand-force penalty is part of the reward.
 
 Speed on this 2-core machine (``docs/agents.md`` has the table, :func:`benchmark_training`
-re-measures): one process, ``torch.set_num_threads(1)`` and two envs in a ``DummyVecEnv`` is
-the default; ``SubprocVecEnv`` only pays when the env step costs more than the IPC and the
-policy update, and the haptic env at 250 Hz (20 ticks of 0.2 ms per step) is cheap.
+re-measures): one process, ``torch.set_num_threads(1)`` and four envs in a ``DummyVecEnv`` is
+the default (batched policy inference; PPO's 2048-step rollout is split over the envs).
+``SubprocVecEnv`` only pays when the env step costs more than the inter-process traffic, and
+the haptic env at 250 Hz (20 ticks of 0.2 ms per step) is cheap.
 
 Reproducibility: the same arguments (seed, threads, vec env) give the same parameters and
 actions, bit for bit, on one machine: SB3 seeds python, numpy and torch from ``seed``, env
@@ -57,7 +58,7 @@ VEC_ENVS = ("dummy", "subproc")
 
 #: PPO settings used for the shipped agents (SB3's defaults except where noted).
 PPO_DEFAULTS: dict[str, Any] = {
-    "n_steps": 1024,  # per env; 2 envs -> 2048 steps (~4 episodes of 2 s) per update
+    "n_steps": 2048,  # in total over the envs (split evenly): ~4 episodes of 2 s per update
     "batch_size": 256,
     "n_epochs": 10,
     "learning_rate": 3e-4,
@@ -108,6 +109,7 @@ def env_config(
     device: str = "equal",
     episode_seconds: float = 2.0,
     operator_rate: float = 250.0,
+    reward_weights: dict[str, float] | None = None,
 ) -> dict[str, Any]:
     """The ``HapticWall-v0`` settings an operator trains in (stored in its model card).
 
@@ -117,6 +119,7 @@ def env_config(
         device: Device setting (:data:`haptic_gym.scenarios.DEVICE_SETTINGS`).
         episode_seconds: Episode length (s).
         operator_rate: Operator rate (Hz).
+        reward_weights: Reward-term weights (``None`` = the env's defaults).
     """
     from haptic_gym.scenarios import DEVICE_SETTINGS
 
@@ -132,6 +135,7 @@ def env_config(
         "active_wall": True,
         "episode_seconds": float(episode_seconds),
         "operator_rate": float(operator_rate),
+        "reward_weights": dict(reward_weights or {}),
     }
 
 
@@ -323,6 +327,7 @@ def make_model(
         from stable_baselines3 import PPO
 
         kw = {**PPO_DEFAULTS, **overrides}
+        kw["n_steps"] = max(int(kw["n_steps"]) // env.num_envs, 8)
         return PPO(
             "MlpPolicy",
             env,
@@ -363,7 +368,8 @@ def train_operator(
     tensorboard: str | None = None,
     device: str = "equal",
     episode_seconds: float = 2.0,
-    n_envs: int = 2,
+    reward_weights: dict[str, float] | None = None,
+    n_envs: int = 4,
     vec: str = "dummy",
     threads: int | None = 1,
     eval_every: int | None = None,
@@ -387,7 +393,8 @@ def train_operator(
         tensorboard: TensorBoard log directory (needs the ``tensorboard`` package).
         device: Device setting of the training env.
         episode_seconds: Training episode length (s).
-        n_envs: Number of training envs.
+        reward_weights: Reward-term weights of the training env (``None`` = defaults).
+        n_envs: Number of training envs (4: measured fastest here, see the module doc).
         vec: ``"dummy"`` (one process, default: fastest here) or ``"subproc"``.
         threads: ``torch.set_num_threads`` (1: measured fastest here); ``None`` = torch's
             default.
@@ -408,7 +415,7 @@ def train_operator(
         raise ValueError(f"timesteps must be >= 1, got {timesteps}")
     if threads is not None:
         torch.set_num_threads(int(threads))
-    config = env_config(against, mode, device, episode_seconds)
+    config = env_config(against, mode, device, episode_seconds, reward_weights=reward_weights)
     name = name or f"{mode}-{against}-{algo}-s{seed}"
     venv = make_vec(config, n_envs, vec)
     model = make_model(algo, venv, seed, net_arch, tensorboard, **algo_kwargs)
@@ -547,12 +554,15 @@ def benchmark_training(
             {"label": "SB3 default: PPO MlpPolicy, DummyVecEnv n=1, default threads",
              "n_envs": 1, "vec": "dummy", "threads": None, "defaults": True},
             {"label": "DummyVecEnv n=1, 1 thread", "n_envs": 1, "vec": "dummy", "threads": 1},
-            {"label": "DummyVecEnv n=2, 1 thread (chosen)", "n_envs": 2, "vec": "dummy",
-             "threads": 1},
+            {"label": "DummyVecEnv n=2, 1 thread", "n_envs": 2, "vec": "dummy", "threads": 1},
             {"label": "DummyVecEnv n=2, default threads", "n_envs": 2, "vec": "dummy",
              "threads": None},
-            {"label": "DummyVecEnv n=4, 1 thread", "n_envs": 4, "vec": "dummy", "threads": 1},
+            {"label": "DummyVecEnv n=4, 1 thread (chosen)", "n_envs": 4, "vec": "dummy",
+             "threads": 1},
+            {"label": "DummyVecEnv n=8, 1 thread", "n_envs": 8, "vec": "dummy", "threads": 1},
             {"label": "SubprocVecEnv n=2, 1 thread", "n_envs": 2, "vec": "subproc",
+             "threads": 1},
+            {"label": "SubprocVecEnv n=4, 1 thread", "n_envs": 4, "vec": "subproc",
              "threads": 1},
         ]  # fmt: skip
     config = env_config(against, "adversarial")
