@@ -68,33 +68,35 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _eval(args: argparse.Namespace) -> int:
-    from haptic_gym.operators.trained import (
-        UnsafeCheckpointError,
-        list_agents,
-        load_agent,
-        load_operator,
-    )
-    from haptic_gym.operators.training import evaluate_operator
+    from haptic_gym.operators.trained import UnsafeCheckpointError, load_operator
+    from haptic_gym.operators.training import evaluate_operator, scenario_scores
+    from haptic_gym.scenarios import AGENT_PREFIX, SCENARIOS
 
+    seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
+    pcs = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    name = args.operator
+    if name not in SCENARIOS and AGENT_PREFIX + name in SCENARIOS:
+        name = AGENT_PREFIX + name
+    out = {}
     try:
-        if args.operator in list_agents():
-            op = load_agent(args.operator)
-        else:
-            op = load_operator(args.operator, trust=args.trust_checkpoint)
+        if name in SCENARIOS:  # a scripted scenario or a shipped agent: run_episode
+            for pc in pcs:
+                out[pc] = scenario_scores(name, pc, seeds, args.device, args.duration)
+        else:  # a file: a card .json (safe) or an SB3 .zip (needs --trust-checkpoint)
+            op = load_operator(name, trust=args.trust_checkpoint)
+            for pc in pcs:
+                out[pc] = evaluate_operator(op, pc, args.device or "equal", seeds, args.duration)
     except UnsafeCheckpointError as exc:
         print(f"haptic-gym eval-operator: refused: {exc}", file=sys.stderr)
         return 2
     except (ValueError, OSError) as exc:
         print(f"haptic-gym eval-operator: error: {exc}", file=sys.stderr)
         return 2
-    seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
-    out = {}
-    for pc in args.controllers.split(","):
-        out[pc] = evaluate_operator(op, pc, args.device, seeds, args.duration)
     if args.json:
-        print(json.dumps(out, indent=2))
+        print(json.dumps({"operator": name, "seeds": seeds, "scores": out}, indent=2))
         return 0
     keys = list(next(iter(out.values())))
+    print(f"{name}, seeds {seeds}")
     print("| controller | " + " | ".join(keys) + " |")
     print("|---|" + "---:|" * len(keys))
     for pc, m in out.items():
@@ -143,13 +145,17 @@ def add_train_parser(sub: argparse._SubParsersAction) -> None:
 
     e = sub.add_parser(
         "eval-operator",
-        help="score a trained operator against PCs",
-        description="Run scenario episodes of a trained operator (a shipped agent name, a "
-        "card .json or an SB3 .zip) against passivity controllers and print the metrics.",
+        help="score an operator (agent, scenario or checkpoint) against PCs",
+        description="Run episodes of an operator against passivity controllers and print the "
+        "mean metrics over the seeds: a shipped agent name, a scenario name (scripted or "
+        "agent:<name>, via run_episode), a card .json (safe) or an SB3 .zip (unpickles; "
+        "refused without --trust-checkpoint).",
     )
-    e.add_argument("operator", help="shipped agent name, card .json, or SB3 .zip")
+    e.add_argument("operator", help="agent or scenario name, card .json, or SB3 .zip")
     e.add_argument("--controllers", default="prioritized-box", help="comma-separated PCs")
-    e.add_argument("--device", default="equal")
+    e.add_argument(
+        "--device", default=None, help="device setting (default: the scenario's, or equal)"
+    )
     e.add_argument("--duration", type=float, default=2.0, help="episode length (s)")
     e.add_argument("--seeds", default="0,1,2", help="comma-separated seeds")
     e.add_argument("--json", action="store_true")

@@ -522,9 +522,36 @@ def evaluate_operator(
         m = summarize(trace)
         m["diverged"] = float(bool(info.get("diverged", False)))
         rows.append(m)
+    return _mean_scores(rows)
+
+
+def _mean_scores(rows: Sequence[dict[str, float]]) -> dict[str, float]:
     out = {k: float(np.mean([r[k] for r in rows])) for k in (*SCORE_METRICS, "diverged")}
     out["n"] = float(len(rows))
     return {k: (round(v, 6) if math.isfinite(v) else v) for k, v in out.items()}
+
+
+def scenario_scores(
+    scenario: str,
+    controller: str,
+    seeds: Sequence[int] = (0, 1, 2),
+    device: str | None = None,
+    duration: float | None = 2.0,
+) -> dict[str, float]:
+    """Mean :data:`SCORE_METRICS` of :func:`haptic_gym.scenarios.run_episode` over seeds.
+
+    Args:
+        scenario: Scenario name (scripted, or ``agent:<name>``).
+        controller: Passivity controller.
+        seeds: Episode seeds.
+        device: Device setting (``None`` = the scenario's).
+        duration: Episode length (s; ``None`` = the scenario's).
+    """
+    from haptic_gym.scenarios import run_episode
+
+    return _mean_scores(
+        [run_episode(controller, scenario, int(s), device, duration) for s in seeds]
+    )
 
 
 # ---------------------------------------------------------------------- benchmark
