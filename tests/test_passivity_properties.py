@@ -51,12 +51,16 @@ def test_prioritized_box_never_leaves_box_nor_pulls(name, tick):
 
 
 @given(tick=ticks())
-def test_sampled_variant_caps_both_dampings_and_never_beats_the_uncapped(tick):
+def test_sampled_variant_caps_both_dampings_and_equals_box_below_the_cap(tick):
+    """Both dampings stay under 2m/Ts; where prioritized-box's already do, the two agree.
+    (Capping stage 1 can leave more room to stage 2, so the capped PC may dissipate more.)"""
     f, v, e, m = tick
     capped = PCS["prioritized-box-sampled"]
     r = capped.dissipate(f, v, e, m)
     assert r.alpha <= capped.alpha_cap and r.alpha_o <= capped.alpha_cap
-    assert r.dissipated <= PCS["prioritized-box"].dissipate(f, v, e, m).dissipated * (1 + 1e-9)
+    b = PCS["prioritized-box"].dissipate(f, v, e, m)
+    if b.alpha <= capped.alpha_cap and b.alpha_o <= capped.alpha_cap:
+        np.testing.assert_array_equal(r.f_cmd, b.f_cmd)
 
 
 @given(tick=ticks())
@@ -100,7 +104,11 @@ def test_no_pull_lp_matches_highs(tick):
 
     f, v, _, m = tick
     best, c = max_dissipation_no_pull(f, v, m, TS)
-    sol = linprog(v, A_ub=-f[None, :], b_ub=[0.0], bounds=list(zip(-m, m, strict=True)))
+    nf = float(np.linalg.norm(f))
+    if nf * nf > 1e-30:  # HiGHS drops tiny coefficients: normalize the no-pull row
+        sol = linprog(v, A_ub=-(f / nf)[None, :], b_ub=[0.0], bounds=list(zip(-m, m, strict=True)))
+    else:  # no direction: no pull constraint, as in the PCs
+        sol = linprog(v, bounds=list(zip(-m, m, strict=True)))
     assert sol.status == 0
     ref = TS * (float(f @ v) - float(v @ sol.x))
     assert best == pytest.approx(ref, rel=1e-7, abs=1e-12)
@@ -115,3 +123,37 @@ def test_no_demand_no_change(name, tick, scale):
     r = PCS[name].dissipate(f, v, scale, m)
     np.testing.assert_array_equal(r.f_cmd, f)
     assert r.dissipated == 0.0
+
+
+@given(tick=ticks(max_n=4))
+def test_qp_is_the_optimum_slsqp_finds(tick):
+    """The exact KKT solve is at least as close to f_ref as SLSQP's answer to the same QP."""
+    from scipy.optimize import minimize
+
+    f, v, e, m = tick
+    q = PCS["qp"].dissipate(f, v, e, m)
+    target, _ = max_dissipation_no_pull(f, v, m, TS)
+    target = min(-e, target)
+    if target <= 0 or float(f @ f) <= 1e-30 or float(v @ v) <= 1e-30:
+        return
+    cons = [
+        {"type": "ineq", "fun": lambda c: (TS * float(v @ (f - c)) - target) / target * 1e-3},
+        {"type": "ineq", "fun": lambda c: float(f @ c)},
+    ]
+    ref = minimize(
+        lambda c: float((c - f) @ (c - f)),
+        q.f_cmd,
+        method="SLSQP",
+        bounds=list(zip(-m, m, strict=True)),
+        constraints=cons,
+        options={"ftol": 1e-15, "maxiter": 500},
+    )
+    if not ref.success:
+        return
+    ok = all(c["fun"](ref.x) >= -1e-9 for c in cons)
+    if ok:
+        obj_q = float((q.f_cmd - f) @ (q.f_cmd - f))
+        assert obj_q <= ref.fun + 1e-7 * (1.0 + ref.fun)
+    # the command is representable only to rounding of |f_ref| and |f_max|
+    slack = 1e-12 * TS * float((np.abs(f) + m) @ np.abs(v))
+    assert q.dissipated >= target * (1 - 1e-8) - slack

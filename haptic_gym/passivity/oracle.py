@@ -73,12 +73,17 @@ def physical_limit_lp(
         raise ValueError("a must be finite and b finite and > 0")
     if e >= 0.0:
         return 0.0
+    scale = float(np.max(np.abs(vv)))
+    if scale == 0.0:
+        return 0.0
+    # HiGHS treats tiny objective coefficients as zero: solve with the velocity normalized
     sol = linprog(
-        vv,
+        vv / scale,
         A_ub=np.vstack([a, -a]),
         b_ub=np.concatenate([b, b]),
         bounds=(None, None),
         method="highs",
+        options={"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10},
     )
     if sol.status != 0:
         raise RuntimeError(f"physical-limit LP failed: {sol.message}")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from haptic_gym.passivity.base import VV_REST, PassivityController
@@ -32,12 +34,57 @@ def max_dissipation_no_pull(
             ratio = np.abs(v[movable]) / np.abs(f[movable])
         for i in movable[np.argsort(ratio, kind="stable")]:
             gain_per_unit = abs(f[i])
-            t = min(2.0 * m[i], deficit / gain_per_unit)
-            c[i] += t * np.sign(f[i])
-            deficit -= t * gain_per_unit
-            if deficit <= 0.0:
+            need = deficit / gain_per_unit
+            if need <= 2.0 * m[i]:  # this axis closes the deficit: stop (no rounding residue)
+                c[i] += need * np.sign(f[i])
                 break
+            c[i] += 2.0 * m[i] * np.sign(f[i])
+            deficit -= 2.0 * m[i] * gain_per_unit
     return ts * (float(f @ v) - float(v @ c)), c
+
+
+def _project_knapsack(
+    r: list[float], a: list[float], beta: float, m: list[float]
+) -> tuple[list[float], float]:
+    """Exact ``argmin ||c - r||²`` over ``|c_i| <= m_i``, ``a·c <= beta`` (if feasible).
+
+    The minimizer is ``c(λ) = clip(r - λ a, -m, m)`` for the smallest ``λ >= 0`` with
+    ``a·c(λ) <= beta``; ``a·c(λ)`` is non-increasing and piecewise linear in ``λ`` with
+    breakpoints where a coordinate reaches a bound, so ``λ`` is found exactly by walking the
+    sorted breakpoints and interpolating on the crossing segment. Plain floats: the vectors
+    are short and numpy's per-call overhead would dominate.
+
+    Returns:
+        ``(c, λ)``; ``λ = inf`` when the constraint cannot be met inside the box.
+    """
+    n = len(r)
+
+    def at(lam: float) -> list[float]:
+        return [min(max(r[i] - lam * a[i], -m[i]), m[i]) for i in range(n)]
+
+    def phi(c: list[float]) -> float:
+        return sum(a[i] * c[i] for i in range(n))
+
+    c = at(0.0)
+    p0 = phi(c)
+    if p0 <= beta:
+        return c, 0.0
+    bps = set()
+    for i in range(n):
+        if a[i] != 0.0:
+            for bound in (m[i], -m[i]):
+                lam = (r[i] - bound) / a[i]
+                if lam > 0.0 and lam != math.inf:
+                    bps.add(lam)
+    lam0 = 0.0
+    for lam1 in sorted(bps):
+        c1 = at(lam1)
+        p1 = phi(c1)
+        if p1 <= beta:
+            lam = lam1 if p0 == p1 else lam0 + (p0 - beta) / (p0 - p1) * (lam1 - lam0)
+            return at(lam), lam
+        lam0, p0 = lam1, p1
+    return at(lam0), math.inf
 
 
 class QPController(PassivityController):
@@ -50,10 +97,12 @@ class QPController(PassivityController):
 
         min ||c - f_ref||²  s.t.  |c_i| <= f_max_i,  f_ref·c >= 0,  -Ts (c - f_ref)·v >= D*
 
-    solved with SLSQP from the LP's optimum (feasible by construction); if the solver's answer
-    misses a constraint beyond rounding, it is moved along the segment to the LP point (which
-    keeps it feasible). A reference outside the box is first projected into it. Slow (hundreds
-    of µs); it is the yardstick, not a controller for a 5 kHz loop.
+    solved exactly through its KKT conditions: ``c = clip(f_ref - λ Ts v + μ f_ref, ±f_max)``;
+    for a given ``μ`` the smallest feasible ``λ`` comes from an exact breakpoint search
+    (:func:`_project_knapsack`), and ``μ > 0`` (only when the ``μ = 0`` answer pulls) is the
+    root of the monotone ``f_ref·c(μ)`` (Brent). The tests check it against SLSQP. A reference
+    outside the box is first projected into it. About a hundred µs per tick: the yardstick, not
+    a controller for a 5 kHz loop.
     """
 
     name = "qp"
@@ -62,60 +111,47 @@ class QPController(PassivityController):
     )
 
     def _kn(self, f, v, e, m):
-        from scipy.optimize import minimize
-
         ts = self.ts
         demand = -e
         d_max, c_lp = max_dissipation_no_pull(f, v, m, ts)
         target = min(demand, d_max)
         f_in = np.clip(f, -m, m)
         diss_of = lambda c: ts * float(f @ v - v @ c)  # noqa: E731
-        if target <= 0.0 or diss_of(f_in) >= target:
-            return f_in, diss_of(f_in), 0.0, 0.0
+        if target <= 0.0 or diss_of(f_in) >= target or float(v @ v) <= VV_REST:
+            return f_in, diss_of(f_in), 0.0, 0.0  # nothing asked, or at rest (as the others)
         if float(f @ f) <= VV_REST:
             f_pull = np.zeros_like(f)  # no direction: nothing to pull against
         else:
             f_pull = f
-        scale = float(np.max(m))
-        fs, ms, fp = f / scale, m / scale, f_pull / scale
-        dscale = target / (ts * scale)
+        # Exact solve. KKT: c = clip(f - λ a + μ f_pull, -m, m) with λ, μ >= 0, where a·c <= β
+        # is the dissipation constraint. μ = 0 first; if that pulls, find the μ that makes
+        # f_pull·c = 0 (a non-decreasing function of μ: the derivative of the concave dual).
+        a = (ts * v).tolist()
+        beta = ts * float(f @ v) - target * (1.0 - 1e-12)
+        fl, gl, ml = f.tolist(), f_pull.tolist(), m.tolist()
+        cl, lam = _project_knapsack(fl, a, beta, ml)
+        if lam != math.inf and sum(g * x for g, x in zip(gl, cl, strict=True)) < 0.0:
+            from scipy.optimize import brentq
 
-        def obj(y):
-            r = y - fs
-            return float(r @ r), 2.0 * r
+            def shifted(mu: float) -> list[float]:
+                return [fi + mu * gi for fi, gi in zip(fl, gl, strict=True)]
 
-        cons = (
-            {
-                "type": "ineq",
-                "fun": lambda y: (float(fs @ v - v @ y) - dscale) / dscale * 1.0,
-                "jac": lambda y: -v / dscale,
-            },
-            {"type": "ineq", "fun": lambda y: float(fp @ y), "jac": lambda y: fp},
-        )
-        sol = minimize(
-            obj,
-            c_lp / scale,
-            jac=True,
-            method="SLSQP",
-            bounds=list(zip(-ms, ms, strict=True)),
-            constraints=cons,
-            options={"ftol": 1e-14, "maxiter": 200},
-        )
-        c = np.clip(sol.x * scale, -m, m)
-        if diss_of(c) < target or float(f_pull @ c) < 0.0:
-            # Move towards the LP point until both constraints hold (both hold there).
-            lo, hi = 0.0, 1.0
-            for _ in range(60):
-                mid = 0.5 * (lo + hi)
-                cm = c + mid * (c_lp - c)
-                if diss_of(cm) >= target and float(f_pull @ cm) >= 0.0:
-                    hi = mid
-                else:
-                    lo = mid
-            c = c + hi * (c_lp - c)
-        pull = float(f_pull @ c)
-        if pull < 0.0:  # rounding: remove the component that pulls
-            c = np.clip(c - (pull / float(f @ f)) * f, -m, m)
+            def pull(mu: float) -> float:
+                c_mu = _project_knapsack(shifted(mu), a, beta, ml)[0]
+                return sum(g * x for g, x in zip(gl, c_mu, strict=True))
+
+            hi_mu = 1.0
+            while pull(hi_mu) < 0.0 and hi_mu < 1e12:
+                hi_mu *= 4.0
+            if pull(hi_mu) >= 0.0:
+                mu = brentq(pull, 0.0, hi_mu, xtol=1e-14, rtol=1e-13)
+                cl, lam = _project_knapsack(shifted(mu), a, beta, ml)
+            else:
+                lam = math.inf
+        c = np.array(cl) if lam != math.inf else c_lp.copy()  # inf: the LP's optimum
+        pull_now = float(f_pull @ c)
+        if pull_now < 0.0:  # rounding: remove the component that pulls
+            c = np.clip(c - (pull_now / float(f @ f)) * f, -m, m)
         diss = diss_of(c)
         if diss > demand:
             # Rounding overshoot: slide back towards the (projected) reference, which dissipates
