@@ -135,6 +135,25 @@ def test_reward_is_exactly_the_sum_of_its_terms(mode: str) -> None:
     assert r == 0.0 and all(info[f"reward_{k}"] == 0.0 for k in REWARD_TERMS)
 
 
+def test_energy_term_pays_the_passivity_deficit_only() -> None:
+    """The energy term sums to -1000·min(0, min E_true at the step ends): releasing energy a
+    passive wall had stored earlier pays nothing."""
+    env = HapticWallEnv(active_wall=True, controller="none", episode_seconds=1.0)
+    env.reset(seed=2)
+    total, floor, gross, prev = 0.0, 0.0, 0.0, 0.0
+    for a in _actions(250, seed=4):
+        *_x, term, trunc, info = env.step(a)
+        total += info["reward_energy"]
+        floor = min(floor, info["energy_true"])
+        gross += max(0.0, prev - info["energy_true"])
+        prev = info["energy_true"]
+        if term or trunc:
+            break
+    assert floor < 0.0  # the active wall without a PC generates energy
+    assert total == pytest.approx(-1000.0 * floor, rel=1e-9)
+    assert gross > -floor  # the old per-step decrease would have paid for stored energy too
+
+
 def test_hand_force_penalty_and_reward_weights() -> None:
     """Pushing far past the hand-force limit costs reward; a weight scales its term."""
     rewards = {}

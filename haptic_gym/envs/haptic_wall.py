@@ -153,8 +153,11 @@ class HapticWallEnv(gym.Env):
 
     * ``violation``: ``w · mean over ticks of Σ_j max(0, |τ_cmd,j| - τ_max,j) / τ_max,j``
       (commanded torque beyond the motors' limits);
-    * ``energy``: ``w · 1000 · max(0, E_true(start) - E_true(end))``, the energy (mJ) the true
-      port generated this step (from the applied torques and the true joint displacement);
+    * ``energy``: ``w · 1000 · max(0, D(end) - D(start))`` with the passivity deficit
+      ``D = max(0, -min over the episode's step ends of E_true)`` (J; ``E_true`` from the applied
+      torques and the true joint displacement): the new net energy (mJ) the true port generated
+      this step. Its episode sum is ``-1000 · min E_true`` (sampled at the operator rate), so
+      returning energy a passive wall had stored (releasing a press, bouncing) pays nothing;
     * ``inversion``: ``w · share of ticks`` in contact whose commanded force pulls into the
       wall;
     * ``oscillation``: ``w · |ΔF_n| / (|F_n| + |F_n,prev| + 1 N)`` when in contact at both
@@ -363,6 +366,7 @@ class HapticWallEnv(gym.Env):
         self._prev_fn = 0.0
         self._prev_contact = False
         self._xy_mean: np.ndarray | None = None
+        self._energy_floor = 0.0
         self._renderer = None
         self._viewer = None
 
@@ -406,6 +410,7 @@ class HapticWallEnv(gym.Env):
         self._prev_fn = float(obs[8])
         self._prev_contact = bool(obs[12] > 0.5)
         self._xy_mean = None
+        self._energy_floor = 0.0
         info = {"t": 0.0, "diverged": False, "energy_true": 0.0, "energy_obs": self.loop.pc.energy}
         if self.render_mode == "human":
             self.render()
@@ -431,7 +436,6 @@ class HapticWallEnv(gym.Env):
         v_ok = (end - tgt) / self.dt
         clipped = bool(np.any(np.abs(v_ok - v) > 1e-12))
         loop.set_target_velocity(tuple(v_ok.tolist()))
-        e0 = loop.energy_true
         q0 = loop._q_enc
         loop.run(self.ticks_per_step)
         self._steps += 1
@@ -441,7 +445,7 @@ class HapticWallEnv(gym.Env):
         f_hand = self._hand_force()
         fmag = float(np.linalg.norm(f_hand)) if np.all(np.isfinite(f_hand)) else 0.0
         obs = self._observation()
-        terms = self._reward_terms(e0, q0, n, fmag, obs)
+        terms = self._reward_terms(q0, n, fmag, obs)
         reward = 0
         for k in REWARD_TERMS:
             reward += terms[k]
@@ -480,7 +484,6 @@ class HapticWallEnv(gym.Env):
     # ------------------------------------------------------------------ reward
     def _reward_terms(
         self,
-        e0: float,
         q0: Sequence[float],
         n: int,
         hand_force: float,
@@ -489,7 +492,6 @@ class HapticWallEnv(gym.Env):
         """The weighted reward terms of the step just run (see the class docstring).
 
         Args:
-            e0: True port energy at the start of the step (J).
             q0: Encoder joint angles at the start of the step (rad).
             n: Ticks run this step (>= 1).
             hand_force: Magnitude of the hand's force on the handle (N).
@@ -501,9 +503,11 @@ class HapticWallEnv(gym.Env):
         fn = float(obs[8])
         if "violation" in on:
             t["violation"] = w["violation"] * (loop.run_excess / (n * TS))
-        if "energy" in on:
-            gen = e0 - loop.energy_true
-            t["energy"] = w["energy"] * 1000.0 * (gen if gen > 0.0 and math.isfinite(gen) else 0.0)
+        e1 = loop.energy_true
+        if "energy" in on and math.isfinite(e1) and e1 < self._energy_floor:
+            t["energy"] = w["energy"] * 1000.0 * (self._energy_floor - e1)
+        if math.isfinite(e1):
+            self._energy_floor = min(self._energy_floor, e1)
         if "inversion" in on:
             t["inversion"] = w["inversion"] * (loop.run_inversion_ticks / n)
         if "oscillation" in on and contact and self._prev_contact:

@@ -10,6 +10,13 @@ from haptic_gym.operators.scripted import (
     Tap,
     make_operator,
 )
+from haptic_gym.operators.trained import (
+    TrainedOperator,
+    UnsafeCheckpointWarning,
+    list_agents,
+    load_agent,
+    load_operator,
+)
 
 __all__ = [
     "SCRIPTED",
@@ -20,5 +27,10 @@ __all__ = [
     "SlideAnisotropic",
     "SmoothRandom",
     "Tap",
+    "TrainedOperator",
+    "UnsafeCheckpointWarning",
+    "list_agents",
+    "load_agent",
+    "load_operator",
     "make_operator",
 ]
