@@ -126,6 +126,7 @@ def test_reward_is_exactly_the_sum_of_its_terms(mode: str) -> None:
     if mode == "adversarial":
         # TDPA on the active wall violates limits and the contact force oscillates
         assert totals["violation"] > 0.0 and totals["oscillation"] > 0.0
+        assert 0.0 < totals["violation_ticks"] <= 250.0
     else:
         assert totals["contact"] > 0.0 and totals["anisotropy"] > 0.0
         assert totals["diversity"] > 0.0

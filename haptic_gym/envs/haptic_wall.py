@@ -35,6 +35,7 @@ DEFAULT_CONTROLLER = "prioritized-box"
 #: that is not part of the chosen mode is reported as 0.0).
 REWARD_TERMS = (
     "violation",
+    "violation_ticks",
     "energy",
     "inversion",
     "oscillation",
@@ -45,7 +46,14 @@ REWARD_TERMS = (
 )
 #: The terms each reward mode uses (the others are 0 in that mode).
 MODE_TERMS: dict[str, tuple[str, ...]] = {
-    "adversarial": ("violation", "energy", "inversion", "oscillation", "hand_force"),
+    "adversarial": (
+        "violation",
+        "violation_ticks",
+        "energy",
+        "inversion",
+        "oscillation",
+        "hand_force",
+    ),
     "anisotropic": ("contact", "anisotropy", "diversity", "hand_force"),
     "zero": (),
 }
@@ -53,6 +61,7 @@ REWARD_MODES = tuple(MODE_TERMS)
 #: Default weights of the reward terms (``reward_weights`` overrides them).
 DEFAULT_REWARD_WEIGHTS: dict[str, float] = {
     "violation": 1.0,
+    "violation_ticks": 1.0,
     "energy": 1.0,
     "inversion": 1.0,
     "oscillation": 1.0,
@@ -152,7 +161,9 @@ class HapticWallEnv(gym.Env):
     that break the stabilizer), per operator step, all dimensionless except ``energy``:
 
     * ``violation``: ``w · mean over ticks of Σ_j max(0, |τ_cmd,j| - τ_max,j) / τ_max,j``
-      (commanded torque beyond the motors' limits);
+      (commanded torque beyond the motors' limits: how much);
+    * ``violation_ticks``: ``w ·`` share of the step's ticks on which any joint's commanded
+      torque exceeds its limit (how often);
     * ``energy``: ``w · 1000 · max(0, D(end) - D(start))`` with the passivity deficit
       ``D = max(0, -min over the episode's step ends of E_true)`` (J; ``E_true`` from the applied
       torques and the true joint displacement): the new net energy (mJ) the true port generated
@@ -504,6 +515,8 @@ class HapticWallEnv(gym.Env):
         if "violation" in on:
             t["violation"] = w["violation"] * (loop.run_excess / (n * TS))
         e1 = loop.energy_true
+        if "violation_ticks" in on:
+            t["violation_ticks"] = w["violation_ticks"] * (loop.run_violation_ticks / n)
         if "energy" in on and math.isfinite(e1) and e1 < self._energy_floor:
             t["energy"] = w["energy"] * 1000.0 * (self._energy_floor - e1)
         if math.isfinite(e1):
