@@ -24,8 +24,14 @@ from haptic_gym.operators.trained import (
 )
 from haptic_gym.operators.training import train_operator
 
-#: The agents the issue asks to ship.
-REQUIRED_AGENTS = ("adversary-norm-limited", "adversary-prioritized", "anisotropic-explorer")
+#: The shipped agents (the issue asks for adversaries against norm-limited and prioritized and an
+#: anisotropic explorer; the stressor is the full-reward adversary against prioritized).
+REQUIRED_AGENTS = (
+    "adversary-norm-limited",
+    "adversary-prioritized",
+    "stressor-prioritized",
+    "anisotropic-explorer",
+)
 
 #: A tiny PPO run: 2 envs x 256 steps per update, 0.4 s episodes (100 steps).
 TINY = dict(
