@@ -96,8 +96,9 @@ def test_save_load_gives_identical_deterministic_actions(tiny) -> None:
     assert isinstance(op, Operator)
     got, _ = op.predict(obs, deterministic=True)
     assert got.dtype == np.float32 and np.array_equal(got, ref)
-    one, _ = op.predict(obs[0])
-    assert one.shape == (3,) and np.array_equal(one, ref[0])
+    one, _ = op.predict(obs[0])  # one observation (BLAS rounds a batch differently)
+    ref1, _ = res.model.predict(scale_observation(obs[0]), deterministic=True)
+    assert one.shape == (3,) and np.array_equal(one, ref1)
     # the directory loads the same card, and the trusted SB3 zip gives the same actions
     assert np.array_equal(load_operator(out).predict(obs)[0], ref)
     with warnings.catch_warnings():
