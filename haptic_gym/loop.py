@@ -45,6 +45,7 @@ from haptic_gym.device.actuators import Actuators
 from haptic_gym.device.kinematics import fk_jac, inv3
 from haptic_gym.device.model import DeltaDevice
 from haptic_gym.envs.hand import HandImpedance
+from haptic_gym.metrics import EXCESS_TOL, PULL_TOL
 from haptic_gym.world.wall import Wall
 
 __all__ = ["DEFAULT_SUBSTEPS", "LOOP_RATE", "PORTS", "TRACE_FIELDS", "TS", "HapticLoop"]
@@ -93,37 +94,6 @@ for _name, _w, _u, _d in TRACE_FIELDS:
     _col += _w
 TRACE_WIDTH = _col
 del _col, _name, _w, _u, _d
-
-
-class _MemoryviewOf:
-    """Pickle stand-in for a memoryview: the exporting object, re-viewed on unpickling."""
-
-    def __init__(self, obj: object) -> None:
-        self.obj = obj
-
-
-def _picklable(pc: object) -> object:
-    """A controller whose memoryview attributes (fast item writes) are made picklable.
-
-    Memoryviews cannot be pickled; the object they view (pickled in the same stream, so its
-    identity is kept) is stored instead and viewed again by :func:`_unpicklable`.
-    """
-    d = getattr(pc, "__dict__", None)
-    if not d or not any(isinstance(v, memoryview) for v in d.values()):
-        return pc
-    attrs = {k: (_MemoryviewOf(v.obj) if isinstance(v, memoryview) else v) for k, v in d.items()}
-    return ("__haptic_gym_pc__", type(pc), attrs)
-
-
-def _unpicklable(pc: object) -> object:
-    if not (isinstance(pc, tuple) and len(pc) == 3 and pc[0] == "__haptic_gym_pc__"):
-        return pc
-    _tag, cls, attrs = pc
-    obj = cls.__new__(cls)
-    obj.__dict__.update(
-        {k: (memoryview(v.obj) if isinstance(v, _MemoryviewOf) else v) for k, v in attrs.items()}
-    )
-    return obj
 
 
 class HapticLoop:
@@ -235,11 +205,9 @@ class HapticLoop:
         for k in list(state):
             if isinstance(state[k], memoryview):
                 del state[k]
-        state["pc"] = _picklable(self.pc)
         return state
 
     def __setstate__(self, state: dict) -> None:
-        state["pc"] = _unpicklable(state["pc"])
         self.__dict__.update(state)
         fref, v, fmax, dx, fheld = self._fref, self._v, self._fmax, self._dx, self._fheld
         self._bind()
@@ -416,6 +384,9 @@ class HapticLoop:
         bw = wall.signed_damping
         unilateral = wall.unilateral
         lim0, lim1, lim2 = self.actuators.limits
+        # counted as a violation beyond rounding, as the metrics do (saturation stays exact)
+        lt0, lt1, lt2 = (lim * (1.0 + EXCESS_TOL) for lim in (lim0, lim1, lim2))
+        pull_tol = -PULL_TOL
         il0, il1, il2 = 1.0 / lim0, 1.0 / lim1, 1.0 / lim2
         cart = self.port == "cartesian"
         pc_step = self.pc.step
@@ -662,31 +633,31 @@ class HapticLoop:
             over = False
             if h0 > lim0:
                 excess += (h0 - lim0) * il0
+                over = over or h0 > lt0
                 h0 = lim0
-                over = True
             elif h0 < -lim0:
                 excess += (-lim0 - h0) * il0
+                over = over or h0 < -lt0
                 h0 = -lim0
-                over = True
             if h1 > lim1:
                 excess += (h1 - lim1) * il1
+                over = over or h1 > lt1
                 h1 = lim1
-                over = True
             elif h1 < -lim1:
                 excess += (-lim1 - h1) * il1
+                over = over or h1 < -lt1
                 h1 = -lim1
-                over = True
             if h2 > lim2:
                 excess += (h2 - lim2) * il2
+                over = over or h2 > lt2
                 h2 = lim2
-                over = True
             elif h2 < -lim2:
                 excess += (-lim2 - h2) * il2
+                over = over or h2 < -lt2
                 h2 = -lim2
-                over = True
             if over:
                 n_viol += 1
-            if contact and (a02 * k0 / b0 + a12 * k1 / b1 + a22 * k2 / b2) < 0.0:
+            if contact and (a02 * k0 / b0 + a12 * k1 / b1 + a22 * k2 / b2) < pull_tol:
                 n_inv += 1  # commanded force pulls into the wall
             if cart:
                 u0 = h0 / b0

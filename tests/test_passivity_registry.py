@@ -177,3 +177,14 @@ def test_controllers_pickle_round_trip_mid_episode(name):
         b = twin.step(f, v, np.full(3, 2.0))
         np.testing.assert_array_equal(a.f_cmd, b.f_cmd)
         assert a.energy == b.energy
+
+
+@pytest.mark.parametrize("name", BUILTIN)
+def test_step_after_another_dimension_returns_the_right_length(name):
+    """One controller stepped with n = 6, then n = 3: the reused result must be rebuilt."""
+    pc = make_controller(name)
+    pc.step(np.ones(6), np.ones(6), np.full(6, 3.0))
+    r = pc.step(np.array([1.0, 2.0, 3.0]), np.array([0.1, 0.0, 0.0]), np.full(3, 5.0))
+    assert r.f_cmd.shape == (3,)
+    again = pc.step(np.array([1.0, 2.0, 3.0]), np.array([0.1, 0.0, 0.0]), np.full(3, 5.0))
+    assert again.f_cmd.shape == (3,)

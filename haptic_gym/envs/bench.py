@@ -13,19 +13,13 @@ import mujoco
 from haptic_gym.device.model import DeltaDevice
 from haptic_gym.envs.hand import HandImpedance
 from haptic_gym.loop import DEFAULT_SUBSTEPS, LOOP_RATE, TS, HapticLoop
+from haptic_gym.passivity import BUILTIN
 from haptic_gym.world.wall import Wall
 
 __all__ = ["CLOSED_FORM", "bench_env", "drop_table", "drop_test"]
 
 #: The closed-form (non-QP) controllers the benchmark times.
-CLOSED_FORM = (
-    "tdpa",
-    "tdpa-sample-time",
-    "norm-limited",
-    "reference-direction",
-    "prioritized",
-    "prioritized-box",
-)
+CLOSED_FORM = tuple(n for n in BUILTIN if n not in ("none", "qp"))
 
 
 def drop_test(

@@ -192,6 +192,8 @@ class PassivityController:
             This controller's :class:`Dissipation`, overwritten by the next call.
         """
         try:
+            if self._res.f_cmd.shape[0] != 3:
+                raise ValueError  # the last call had another dimension: rebuild there
             f0, f1, f2 = f_ref.tolist()  # type: ignore[union-attr]
             v0, v1, v2 = v.tolist()  # type: ignore[union-attr]
             m0, m1, m2 = f_max.tolist()  # type: ignore[union-attr]
@@ -252,8 +254,10 @@ class PassivityController:
             if f_held is None:
                 if n == 3 and self._held is None:
                     held = np.array([self._h0, self._h1, self._h2])
-                else:
-                    held = self._held if self._held is not None else np.zeros(n)
+                elif self._held is not None and self._held.shape == f.shape:
+                    held = self._held
+                else:  # first tick, or the dimension changed: nothing was held in this port
+                    held = np.zeros(n)
             else:
                 held = _as_vector("f_held", f_held)
             d = None if dx is None else _as_vector("dx", dx)

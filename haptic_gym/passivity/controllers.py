@@ -17,6 +17,18 @@ from haptic_gym.passivity.base import DIRECTION_EPS, VV_REST, PassivityControlle
 _INF = math.inf
 
 
+def sampled_damper_cap(mass: float, ts: float) -> tuple[float, float]:
+    """``(mass, 2·mass/ts)``: the largest damping a held damper can apply to ``mass`` sampled
+    every ``ts`` before ``v(k+1) = (1 - α ts/m) v(k)`` overshoots (Colgate & Schenkel 1997).
+
+    Raises:
+        ValueError: unless ``mass`` is a finite inertia > 0 (port units).
+    """
+    if not (isinstance(mass, (int, float)) and math.isfinite(mass) and mass > 0):
+        raise ValueError(f"mass must be a finite inertia > 0 (port units), got {mass!r}")
+    return float(mass), 2.0 * float(mass) / ts
+
+
 class NoController(PassivityController):
     """No stabilizer: ``f_cmd = f_ref`` whatever the observer says.
 
@@ -44,7 +56,11 @@ class TDPA(PassivityController):
     name = "tdpa"
     summary = "Hannaford & Ryu 2002: d = -alpha v, alpha = -E/(Ts v'v), unlimited"
 
-    def _cap(self, vv: float, m: object) -> float:
+    def _cap(self, vv: float, m: np.ndarray) -> float:
+        """Damping cap (port units) for ``vᵀv = vv`` and limits ``m``; none for TDPA."""
+        return _INF
+
+    def _cap3(self, vv: float, m0: float, m1: float, m2: float) -> float:
         return _INF
 
     def _k3(self, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
@@ -52,7 +68,7 @@ class TDPA(PassivityController):
         if vv <= VV_REST:
             return f0, f1, f2, 0.0, 0.0, 0.0
         a = -e / (self.ts * vv)
-        cap = self._cap(vv, (m0, m1, m2))
+        cap = self._cap3(vv, m0, m1, m2)
         if a > cap:
             a = cap
         return f0 - a * v0, f1 - a * v1, f2 - a * v2, self.ts * a * vv, a, 0.0
@@ -87,12 +103,12 @@ class SampleTimeTDPA(TDPA):
 
     def __init__(self, mass: float = 2e-3, ts: float = 2e-4, observer: str = "displacement"):
         super().__init__(ts=ts, observer=observer)
-        if not (math.isfinite(mass) and mass > 0):
-            raise ValueError(f"mass must be a finite inertia > 0 (port units), got {mass!r}")
-        self.mass = float(mass)
-        self.alpha_max = 2.0 * self.mass / self.ts
+        self.mass, self.alpha_max = sampled_damper_cap(mass, self.ts)
 
     def _cap(self, vv, m):
+        return self.alpha_max
+
+    def _cap3(self, vv, m0, m1, m2):
         return self.alpha_max
 
 
@@ -108,10 +124,10 @@ class NormLimitedTDPA(TDPA):
     summary = "Porcini et al. 2023: TDPA with ||alpha v|| <= ||f_max||"
 
     def _cap(self, vv, m):
-        if type(m) is tuple:
-            m0, m1, m2 = m
-            return math.sqrt((m0 * m0 + m1 * m1 + m2 * m2) / vv)
         return math.sqrt(float(m @ m) / vv)
+
+    def _cap3(self, vv, m0, m1, m2):
+        return math.sqrt((m0 * m0 + m1 * m1 + m2 * m2) / vv)
 
 
 class ReferenceDirection(PassivityController):
@@ -404,7 +420,4 @@ class PrioritizedBoxSampled(PrioritizedBox):
 
     def __init__(self, mass: float = 2e-3, ts: float = 2e-4, observer: str = "displacement"):
         super().__init__(ts=ts, observer=observer)
-        if not (math.isfinite(mass) and mass > 0):
-            raise ValueError(f"mass must be a finite inertia > 0 (port units), got {mass!r}")
-        self.mass = float(mass)
-        self.alpha_cap = 2.0 * self.mass / self.ts
+        self.mass, self.alpha_cap = sampled_damper_cap(mass, self.ts)
