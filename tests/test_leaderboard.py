@@ -267,8 +267,9 @@ def test_resume_after_killing_a_run_gives_the_same_table(tmp_path):
         proc.wait()
     n_before = results.read_bytes().count(b"\n")
     assert 5 <= n_before < 18, "the run was not killed halfway"
-    resumed = run_leaderboard(ctrls.split(","), str(suite), out=out, jobs=2, episode_fn=FAKE,
-                              progress=False)  # fmt: skip
+    # resume with the same (slow) episode function: results of another one are never reused
+    resumed = run_leaderboard(ctrls.split(","), str(suite), out=out, jobs=2,
+                              episode_fn=SLOW_FAKE, progress=False)  # fmt: skip
     assert resumed.n_reused >= 5 and resumed.n_reused + resumed.n_run == 18
     recs = ResultsStore(results).load()
     assert len(recs) == 18 and len({record_key(r) for r in recs}) == 18  # nothing lost, no dupes
@@ -441,3 +442,20 @@ def test_fake_episode_is_deterministic_and_validates_names():
     with pytest.raises(ValueError, match="unknown controller"):
         fake_episode("nope", "tap")
     assert isinstance(Stat(1.0, 0.0, 2.0, 3).to_dict()["mean"], float)
+
+
+def test_results_from_another_episode_function_are_not_reused(tmp_path):
+    """A dry run with one episode function must not be served back to a run with another."""
+    from haptic_gym.leaderboard.runner import run_leaderboard
+
+    kw = {"suite": "suite-v0", "out": tmp_path, "jobs": 0, "quick": True, "progress": False}
+    first = run_leaderboard(
+        ["none"], episode_fn="haptic_gym.leaderboard.testing:fake_episode", **kw
+    )
+    assert first.n_run > 0 and first.n_reused == 0
+    same = run_leaderboard(["none"], episode_fn="haptic_gym.leaderboard.testing:fake_episode", **kw)
+    assert same.n_run == 0 and same.n_reused == first.n_run
+    other = run_leaderboard(
+        ["none"], episode_fn="haptic_gym.leaderboard.testing:slow_fake_episode", **kw
+    )
+    assert other.n_reused == 0 and other.n_run == first.n_run

@@ -27,6 +27,8 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import functools
+import hashlib
 import importlib
 import json
 import math
@@ -51,7 +53,7 @@ DEFAULT_OUT = Path("haptic_gym_out") / "leaderboard"
 #: Name of the results file inside the output folder.
 RESULTS_FILE = "results.jsonl"
 #: Versions that must match for a stored record to be reused.
-MATCHED_VERSIONS = ("haptic_gym", "mujoco", "numpy")
+MATCHED_VERSIONS = ("haptic_gym", "source", "mujoco", "numpy", "episode_fn")
 #: Relative cost of an episode per simulated second, for longest-first scheduling.
 CONTROLLER_COST = {"qp": 8.0}
 
@@ -59,17 +61,53 @@ EpisodeFn = Callable[..., Mapping[str, float]]
 
 
 # ----------------------------------------------------------------------------- versions
-def package_versions() -> dict[str, str]:
-    """Versions recorded with every result: haptic_gym, mujoco, numpy, scipy, python."""
+@functools.cache
+def source_digest() -> str:
+    """SHA-256 (16 hex digits) of the installed package's code and data files.
+
+    A stored result is reused only when this matches, so editing a controller, the loop or a
+    model file re-runs its episodes even though the version number did not change.
+    """
     import haptic_gym
 
-    out = {"haptic_gym": str(haptic_gym.__version__)}
+    root = Path(haptic_gym.__file__).resolve().parent
+    h = hashlib.sha256()
+    from importlib.resources import files as res_files
+
+    # the data packages may live outside root (editable install maps envs/ and agents/)
+    bases = [root] + [
+        Path(str(res_files(pkg))) for pkg in ("haptic_gym.assets", "haptic_gym.agent_zoo")
+    ]
+    for base in bases:
+        for f in sorted(base.rglob("*")):
+            if f.suffix in (".py", ".xml", ".json", ".pth") and "__pycache__" not in f.parts:
+                h.update(str(f.relative_to(base)).encode())
+                h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def episode_fn_spec(episode_fn: str | EpisodeFn | None) -> str:
+    """The ``module:function`` name of an episode function (the real one when ``None``)."""
+    if episode_fn is None:
+        return "haptic_gym.scenarios:run_episode"
+    if isinstance(episode_fn, str):
+        return episode_fn
+    return f"{episode_fn.__module__}:{episode_fn.__qualname__}"
+
+
+def package_versions(episode_fn: str | EpisodeFn | None = None) -> dict[str, str]:
+    """Versions recorded with every result: haptic_gym (and its source digest), mujoco, numpy,
+    scipy, python, and the episode function that produced it."""
+    import haptic_gym
+
+    out = {"haptic_gym": str(haptic_gym.__version__), "source": source_digest()}
     for dist in ("mujoco", "numpy", "scipy"):
         try:
             out[dist] = metadata.version(dist)
         except metadata.PackageNotFoundError:
             out[dist] = "missing"
     out["python"] = ".".join(map(str, sys.version_info[:3]))
+    out["episode_fn"] = episode_fn_spec(episode_fn)
     return out
 
 
@@ -148,7 +186,7 @@ def run_one(episode: Mapping[str, Any], episode_fn: str | EpisodeFn | None = Non
         "metrics": metrics,
         "error": error,
         "traceback": tb,
-        "versions": package_versions(),
+        "versions": package_versions(episode_fn),
         "wall_time_s": time.perf_counter() - t0,
         "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
     }
@@ -372,9 +410,10 @@ def iter_local(
     ctx = mp.get_context("spawn")
     restarts = 0
     while todo:
+        # spawn starts the workers inside submit(): keep the one-thread settings until then
         with _single_threaded_children():
             pool = cf.ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=ctx)
-        futs = {pool.submit(run_one, ep, episode_fn): i for i, ep in enumerate(todo)}
+            futs = {pool.submit(run_one, ep, episode_fn): i for i, ep in enumerate(todo)}
         left: set[int] = set(futs.values())
         broken = False
         try:
@@ -507,7 +546,7 @@ def run_leaderboard(
     names, cerr = resolve_controllers(controllers)
     runnable = [c for c in names if c not in cerr]
     plan = s.episodes(runnable)
-    versions = package_versions()
+    versions = package_versions(episode_fn)
     if jobs is None:
         jobs = os.cpu_count() or 1
     store = ResultsStore(Path(out) / RESULTS_FILE)
