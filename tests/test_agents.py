@@ -218,3 +218,16 @@ def test_train_operator_cli_parses() -> None:
         3,
     )
     assert args.out == "x" and args.tensorboard == "tb" and args.weight == ["violation=2"]
+
+
+def test_evaluate_operator_matches_run_episode_of_the_agent_scenario():
+    """The cross-evaluation numbers are the scenario's numbers, tick for tick."""
+    from haptic_gym.operators.trained import load_agent
+    from haptic_gym.operators.training import evaluate_operator
+    from haptic_gym.scenarios import run_episode
+
+    a = evaluate_operator(load_agent("adversary-norm-limited"), "norm-limited", seeds=(1,),
+                          duration=0.3)  # fmt: skip
+    b = run_episode("norm-limited", "agent:adversary-norm-limited", 1, duration=0.3)
+    assert a["violation_share"] == round(b["violation_share"], 6)
+    assert a["energy_true_min"] == round(b["energy_true_min"], 6)

@@ -499,8 +499,9 @@ def evaluate_operator(
 ) -> dict[str, float]:
     """Mean metrics of scenario episodes of ``operator`` against ``controller``.
 
-    The episodes are seeded exactly as :func:`haptic_gym.scenarios.run_episode` seeds them
-    (active wall, the device setting's torque scale, trace recorded).
+    The episodes are seeded and configured as :func:`haptic_gym.scenarios.run_episode` runs an
+    ``agent:<name>`` scenario: active wall, the device setting's torque scale, the operator
+    rate of the operator's card (250 Hz without one), trace recorded.
 
     Returns:
         The mean over seeds of :data:`SCORE_METRICS` plus ``diverged`` (share) and ``n``.
@@ -509,6 +510,8 @@ def evaluate_operator(
     from haptic_gym.metrics import summarize
     from haptic_gym.scenarios import DEVICE_SETTINGS, rollout
 
+    card = getattr(operator, "card", None) or {}
+    rate = float(card.get("env", {}).get("operator_rate", 250.0))
     rows = []
     for s in seeds:
         env = HapticWallEnv(
@@ -516,6 +519,7 @@ def evaluate_operator(
             active_wall=True,
             torque_scale=DEVICE_SETTINGS[device],
             episode_seconds=duration,
+            operator_rate=rate,
             record_trace=True,
         )
         trace, info = rollout(env, operator, int(s))
