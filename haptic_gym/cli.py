@@ -15,6 +15,10 @@ def _bench(args: argparse.Namespace) -> int:
         from haptic_gym.envs.bench import bench_env
 
         print(bench_env(seconds=args.seconds))
+    elif args.what == "leaderboard":
+        from haptic_gym.leaderboard.cli import bench_cli
+
+        return bench_cli(args)
     return 0
 
 
@@ -73,7 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="haptic-gym", description="Benchmark for haptic stabilizers.")
     sub = p.add_subparsers(dest="command", required=True)
     b = sub.add_parser("bench", help="speed benchmarks (ratios against a same-run baseline)")
-    b.add_argument("what", choices=["controllers", "env"])
+    b.add_argument("what", choices=["controllers", "env", "leaderboard"])
     b.add_argument("--ticks", type=int, default=10_000, help="controller ticks (default 10000)")
     b.add_argument("--seconds", type=float, default=2.0, help="simulated seconds per env run")
     b.add_argument("--seed", type=int, default=0)

@@ -305,10 +305,11 @@ class HapticLoop:
 
     # ------------------------------------------------------------------ trace
     def enable_trace(self, capacity: int) -> None:
-        """Record every tick into a preallocated buffer of ``capacity`` ticks (from now on)."""
+        """Record every tick into a preallocated buffer of at least ``capacity`` ticks (from now
+        on). A buffer that is already large enough is reused, not reallocated."""
         if capacity < 1:
             raise ValueError(f"trace capacity must be >= 1 tick, got {capacity}")
-        if self._trace_buf is None or self._trace_buf.shape[0] != capacity:
+        if self._trace_buf is None or self._trace_buf.shape[0] < capacity:
             self._trace_buf = np.zeros((int(capacity), TRACE_WIDTH))
         self._trace_n = 0
         self.trace_overflow = False

@@ -8,7 +8,6 @@ one test runs the real MuJoCo episode, one (``slow``) pip-installs the example p
 from __future__ import annotations
 
 import csv
-import importlib.util
 import json
 import math
 import os
@@ -413,10 +412,6 @@ def test_bench_leaderboard_reports_episodes_per_minute_and_scaling():
 
 
 # ----------------------------------------------------------------------------- real episode
-@pytest.mark.skipif(
-    importlib.util.find_spec("haptic_gym.scenarios") is None,
-    reason="haptic_gym.scenarios (the real episode) is not there yet",
-)
 def test_real_episodes_end_to_end(tmp_path):
     suite = write_suite(tmp_path, [("approach-hold", "equal")], seeds=(0,), duration=0.2)
     res = run_leaderboard(["tdpa", "prioritized-box", RAISES, NAN], str(suite), out=tmp_path,

@@ -134,32 +134,13 @@ def add_leaderboard_parser(sub: argparse._SubParsersAction) -> argparse.Argument
         "fake_episode for a physics-free dry run)",
     )
     p.set_defaults(func=run_cli)
-    _extend_bench(sub)
     return p
 
 
-def _bench_cli(args: argparse.Namespace) -> int:
+def bench_cli(args: argparse.Namespace) -> int:
+    """``haptic-gym bench leaderboard``: episodes per minute with 1 and 2 processes."""
     from haptic_gym.leaderboard.bench import bench_leaderboard
 
     n = max(4, int(os.environ.get("HAPTIC_GYM_BENCH_EPISODES", "8")))
     print(bench_leaderboard(n_episodes=n, duration=args.seconds)["markdown"])
     return 0
-
-
-def _extend_bench(sub: argparse._SubParsersAction) -> None:
-    """Teach an existing ``bench`` sub-command the choice ``leaderboard`` (if it has one)."""
-    bench = sub.choices.get("bench") if hasattr(sub, "choices") else None
-    if bench is None:
-        return
-    what = next((a for a in bench._actions if a.dest == "what"), None)
-    if what is None or what.choices is None or "leaderboard" in what.choices:
-        return
-    what.choices = [*what.choices, "leaderboard"]
-    inner = bench.get_default("func")
-
-    def dispatch(args: argparse.Namespace) -> int:
-        if args.what == "leaderboard":
-            return _bench_cli(args)
-        return inner(args) if inner else 1
-
-    bench.set_defaults(func=dispatch)

@@ -27,28 +27,12 @@ from haptic_gym.passivity import PassivityController, make_controller
 from haptic_gym.passivity.controllers import TDPA
 from haptic_gym.passivity.result import Dissipation
 
-#: Names the fake accepts when :mod:`haptic_gym.scenarios` is not importable.
-FAKE_SCENARIOS = (
-    "approach-hold",
-    "slide-anisotropic",
-    "weak-joint",
-    "contact-compare",
-    "tap",
-    "smooth-random",
-)
-FAKE_DEVICES = {
-    "equal": (1.0, 1.0, 1.0),
-    "weak-j2": (1.0, 1.0 / 3.0, 1.0),
-    "weak-j1-strong-j3": (0.5, 1.0, 1.5),
-}
 _TS = 2e-4  # s
 
 
 def _known() -> tuple[Any, Any]:
-    try:
-        from haptic_gym.scenarios import DEVICE_SETTINGS, SCENARIOS
-    except ImportError:
-        return FAKE_SCENARIOS, FAKE_DEVICES
+    from haptic_gym.scenarios import DEVICE_SETTINGS, SCENARIOS
+
     return SCENARIOS, DEVICE_SETTINGS
 
 
