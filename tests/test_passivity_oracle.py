@@ -42,3 +42,12 @@ def test_limit_is_capped_at_the_demand_and_zero_without_demand():
     assert physical_limit(f, v, 1.0, m, TS) == 0.0
     assert physical_limit(f, v, -1e-9, m, TS) == pytest.approx(1e-9)
     assert physical_limit(f, v, -1.0, m, TS) == pytest.approx(TS * 2.0)
+
+
+def test_benchmark_inputs_carry_the_oracles_limit():
+    from haptic_gym.bench import controller_inputs
+
+    d = controller_inputs(200, seed=3)
+    for k in range(200):
+        expect = physical_limit(d["f_ref"][k], d["v"][k], d["energy"][k], d["f_max"][k], TS)
+        assert d["limit"][k] == pytest.approx(expect, rel=1e-12, abs=1e-18)
