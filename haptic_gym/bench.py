@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 
-from haptic_gym.passivity import BUILTIN, make_controller, physical_limit
+from haptic_gym.passivity import BUILTIN, make_controller
 
 
 def controller_inputs(n_ticks: int = 10_000, seed: int = 0, n: int = 3) -> dict[str, np.ndarray]:
@@ -28,7 +28,9 @@ def controller_inputs(n_ticks: int = 10_000, seed: int = 0, n: int = 3) -> dict[
     ts = 2e-4
     limit = ts * (np.einsum("ij,ij->i", f_ref, v) + np.einsum("ij,ij->i", f_max, np.abs(v)))
     energy = -np.maximum(limit, 1e-9) * np.exp(rng.uniform(np.log(0.01), np.log(10.0), n_ticks))
-    return {"f_ref": f_ref, "v": v, "energy": energy, "f_max": f_max}
+    # the physical limit of each tick (haptic_gym.passivity.physical_limit, vectorized)
+    limit = np.minimum(-energy, np.maximum(0.0, limit))
+    return {"f_ref": f_ref, "v": v, "energy": energy, "f_max": f_max, "limit": limit}
 
 
 def _empty_call_ns(reps: int = 200_000) -> float:
@@ -50,7 +52,7 @@ def bench_controllers(n_ticks: int = 10_000, seed: int = 0, qp_ticks: int | None
     """
     data = controller_inputs(n_ticks, seed)
     f_ref, v, energy, f_max = data["f_ref"], data["v"], data["energy"], data["f_max"]
-    limits = np.array([physical_limit(f_ref[k], v[k], energy[k], f_max[k]) for k in range(n_ticks)])
+    limits = data["limit"]
     rows = []
     timings = {}
     for name in BUILTIN:
