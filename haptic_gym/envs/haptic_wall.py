@@ -388,7 +388,8 @@ class HapticWallEnv(gym.Env):
         return self.loop.pc
 
     def set_controller(self, controller: Any, observer: str | None = None) -> None:
-        """Swap the passivity controller (name, instance or ``None``); effective at reset."""
+        """Swap the passivity controller (name, instance or ``None``); it acts from the next tick
+        (call :meth:`reset` for a clean start: observer energy 0 J)."""
         self.loop.set_controller(make_pc(controller, observer or self.observer))
 
     # ------------------------------------------------------------------ gym API

@@ -70,7 +70,7 @@ _BROKEN: dict[str, str] = {}
 
 
 def list_controllers() -> list[str]:
-    """Registered controller names, built-in first then plug-ins, each sorted."""
+    """Registered controller names in registration order: built-in first, then plug-ins."""
     _load_entry_points()
     return list(_REGISTRY)
 
