@@ -25,11 +25,13 @@ from haptic_gym.operators.trained import (
 from haptic_gym.operators.training import train_operator
 
 #: The shipped agents (the issue asks for adversaries against norm-limited and prioritized and an
-#: anisotropic explorer; the stressor is the full-reward adversary against prioritized).
+#: anisotropic explorer; the stressors are full-reward adversaries against prioritized and our
+#: prioritized-box-sampled).
 REQUIRED_AGENTS = (
     "adversary-norm-limited",
     "adversary-prioritized",
     "stressor-prioritized",
+    "stressor-prioritized-box-sampled",
     "anisotropic-explorer",
 )
 
