@@ -9,6 +9,8 @@ from pc_strategies import TS, ticks
 from haptic_gym.passivity import BUILTIN, make_controller, max_dissipation_no_pull
 
 CLOSED_FORMS = [n for n in BUILTIN if n != "qp"]
+#: HiGHS's default feasibility tolerance (1e-7) accepts violations the exact greedy does not.
+TIGHT = {"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10}
 PCS = {name: make_controller(name, ts=TS) for name in BUILTIN}
 
 
@@ -106,9 +108,10 @@ def test_no_pull_lp_matches_highs(tick):
     best, c = max_dissipation_no_pull(f, v, m, TS)
     nf = float(np.linalg.norm(f))
     if nf * nf > 1e-30:  # HiGHS drops tiny coefficients: normalize the no-pull row
-        sol = linprog(v, A_ub=-(f / nf)[None, :], b_ub=[0.0], bounds=list(zip(-m, m, strict=True)))
+        sol = linprog(v, A_ub=-(f / nf)[None, :], b_ub=[0.0], bounds=list(zip(-m, m, strict=True)),
+                      options=TIGHT)  # fmt: skip
     else:  # no direction: no pull constraint, as in the PCs
-        sol = linprog(v, bounds=list(zip(-m, m, strict=True)))
+        sol = linprog(v, bounds=list(zip(-m, m, strict=True)), options=TIGHT)
     assert sol.status == 0
     ref = TS * (float(f @ v) - float(v @ sol.x))
     assert best == pytest.approx(ref, rel=1e-7, abs=1e-12)

@@ -201,7 +201,7 @@ class Prioritized(PassivityController):
             fv = f0 * v0 + f1 * v1 + f2 * v2
             p = fv / ff
             vfv = fv * p
-            if vfv > DIRECTION_EPS * vv and vfv > VV_REST:
+            if vfv > VV_REST:  # bounded by |f_ref|: no rounding guard needed
                 a = -e / (ts * vfv)
                 amax = ff / abs(fv)  # the paper's alpha_MAX = sqrt(f'f / v'Fv)
                 if a > amax:
@@ -239,7 +239,7 @@ class Prioritized(PassivityController):
             fv = float(f @ v)
             p = fv / ff
             vfv = fv * p
-            if vfv > DIRECTION_EPS * vv and vfv > VV_REST:
+            if vfv > VV_REST:  # bounded by |f_ref|: no rounding guard needed
                 a = min(-e / (ts * vfv), self._amax_high_n(ff, fv, p, f, m))
                 c = max(0.0, 1.0 - a * p) * f
                 diss = ts * a * vfv
@@ -312,7 +312,7 @@ class PrioritizedBox(Prioritized):
             fv = f0 * v0 + f1 * v1 + f2 * v2
             p = fv / ff
             vfv = fv * p
-            if vfv > DIRECTION_EPS * vv and vfv > VV_REST:
+            if vfv > VV_REST:  # bounded by |f_ref|: no rounding guard needed
                 a = -e / (ts * vfv)
                 if a > self.alpha_cap:
                     a = self.alpha_cap

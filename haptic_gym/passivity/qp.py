@@ -141,8 +141,9 @@ class QPController(PassivityController):
                 return sum(g * x for g, x in zip(gl, c_mu, strict=True))
 
             hi_mu = 1.0
-            while pull(hi_mu) < 0.0 and hi_mu < 1e12:
-                hi_mu *= 4.0
+            # a tiny f_ref component against a large limit needs a large μ (~ f_max_i/|f_i|)
+            while pull(hi_mu) < 0.0 and hi_mu < 1e30:
+                hi_mu *= 8.0
             if pull(hi_mu) >= 0.0:
                 mu = brentq(pull, 0.0, hi_mu, xtol=1e-14, rtol=1e-13)
                 cl, lam = _project_knapsack(shifted(mu), a, beta, ml)
@@ -152,6 +153,21 @@ class QPController(PassivityController):
         pull_now = float(f_pull @ c)
         if pull_now < 0.0:  # rounding: remove the component that pulls
             c = np.clip(c - (pull_now / float(f @ f)) * f, -m, m)
+        # rounding scale of f_pull·c: a pull below it is no pull
+        pull_tol = -1e-12 * float(np.linalg.norm(f_pull)) * (float(np.linalg.norm(m)) + 1.0)
+        if diss_of(c) < target * (1.0 - 1e-9) or float(f_pull @ c) < pull_tol:
+            # Degenerate references (components 1e10 apart) lose the target to cancellation in
+            # clip(f + μ f - λ a) (the solve aims at 1 - 1e-12 of it); move towards the LP
+            # point, which meets both constraints.
+            lo, hi = 0.0, 1.0
+            for _ in range(60):
+                mid = 0.5 * (lo + hi)
+                cm = c + mid * (c_lp - c)
+                if diss_of(cm) >= target * (1.0 - 1e-9) and float(f_pull @ cm) >= pull_tol:
+                    hi = mid
+                else:
+                    lo = mid
+            c = c + hi * (c_lp - c)
         diss = diss_of(c)
         if diss > demand:
             # Rounding overshoot: slide back towards the (projected) reference, which dissipates
