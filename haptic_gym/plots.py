@@ -17,6 +17,16 @@ def _plt():
     return plt
 
 
+def _save(plt, fig, path: str | Path) -> Path:
+    """Lay out, write (PNG or PDF by suffix, parent folders created) and close a figure."""
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def plot_episode(trace: Mapping, path: str | Path, title: str = "") -> Path:
     """One episode in the paper's layout; returns the written path (PNG or PDF by suffix).
 
@@ -70,12 +80,7 @@ def plot_episode(trace: Mapping, path: str | Path, title: str = "") -> Path:
         a.set_yscale("symlog", linthresh=1.0)
     if title:
         ax[0].set_title(title)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def _windows(t: np.ndarray, x: np.ndarray, width: int) -> tuple[np.ndarray, ...]:
@@ -116,9 +121,4 @@ def plot_compare(
     ax[1].legend(fontsize=8, loc="upper left")
     if title:
         ax[0].set_title(title, fontsize=10)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)

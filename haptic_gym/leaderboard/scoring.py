@@ -342,6 +342,18 @@ def _metric_names(records: Sequence[Mapping[str, Any]]) -> list[str]:
     return sorted(names - NONDETERMINISTIC)
 
 
+def _episode_error(controller: str, entry: Any, seed: int, error: str, kind: str) -> dict:
+    """One entry of :attr:`Scores.errors`: an episode that is missing, failed or diverged."""
+    return {
+        "controller": controller,
+        "scenario": entry.scenario,
+        "device": entry.device,
+        "seed": seed,
+        "error": error,
+        "kind": kind,
+    }
+
+
 def _num(x: Any) -> float:
     return float(x) if isinstance(x, (int, float)) and not isinstance(x, bool) else math.nan
 
@@ -399,47 +411,21 @@ def score(
                 r = by_key.get((c, e.scenario, e.device, s))
                 if r is None:
                     failed += 1
-                    errors.append(
-                        {
-                            "controller": c,
-                            "scenario": e.scenario,
-                            "device": e.device,
-                            "seed": s,
-                            "error": "not run",
-                            "kind": "missing",
-                        }
-                    )
+                    errors.append(_episode_error(c, e, s, "not run", "missing"))
                     comp[ei, si] = 0.0
                     continue
                 met = r.get("metrics")
                 if r.get("error") or not isinstance(met, Mapping):
                     failed += 1
-                    errors.append(
-                        {
-                            "controller": c,
-                            "scenario": e.scenario,
-                            "device": e.device,
-                            "seed": s,
-                            "error": r.get("error") or "no metrics",
-                            "kind": "error",
-                        }
-                    )
+                    errors.append(_episode_error(c, e, s, r.get("error") or "no metrics", "error"))
                     comp[ei, si] = 0.0
                     continue
                 if not met.get("diverged", 0.0):  # a diverged trace's numbers mean nothing
                     cube[:, ei, si] = [_num(met.get(m)) for m in names]
                 else:
                     diverged += 1
-                    errors.append(
-                        {
-                            "controller": c,
-                            "scenario": e.scenario,
-                            "device": e.device,
-                            "seed": s,
-                            "error": "diverged (MuJoCo instability or non-finite state)",
-                            "kind": "diverged",
-                        }
-                    )
+                    msg = "diverged (MuJoCo instability or non-finite state)"
+                    errors.append(_episode_error(c, e, s, msg, "diverged"))
                 comp[ei, si] = composite_score({k: _num(v) for k, v in met.items()}, p["composite"])
             idx = [seeds.index(s) for s in e.seeds]
             rows_ = np.vstack([cube[:, ei, idx], comp[ei, idx][None, :]])

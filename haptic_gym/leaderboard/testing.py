@@ -106,11 +106,8 @@ def slow_fake_episode(**kwargs: Any) -> dict[str, float]:
     return fake_episode(**kwargs)
 
 
-class RaisingController(TDPA):
-    """TDPA that raises ``RuntimeError`` on its 50th tick (a buggy third-party PC)."""
-
-    name = "test-raises"
-    summary = "raises mid-episode (tests only)"
+class _CountsTicks:
+    """Mixin: ``self._ticks`` counts ``step`` calls since the last ``reset``."""
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
@@ -120,6 +117,13 @@ class RaisingController(TDPA):
         """Start a new episode (the tick count restarts)."""
         super().reset(energy)
         self._ticks = 0
+
+
+class RaisingController(_CountsTicks, TDPA):
+    """TDPA that raises ``RuntimeError`` on its 50th tick (a buggy third-party PC)."""
+
+    name = "test-raises"
+    summary = "raises mid-episode (tests only)"
 
     def step(self, *args: Any, **kwargs: Any) -> Dissipation:
         """TDPA's step, until tick 50."""
@@ -129,20 +133,11 @@ class RaisingController(TDPA):
         return super().step(*args, **kwargs)
 
 
-class NaNController(PassivityController):
+class NaNController(_CountsTicks, PassivityController):
     """Returns a NaN force from its 20th tick on (a numerically broken PC)."""
 
     name = "test-nan"
     summary = "returns NaN forces mid-episode (tests only)"
-
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
-        super().__init__(*args, **kwargs)
-        self._ticks = 0
-
-    def reset(self, energy: float = 0.0) -> None:
-        """Start a new episode (the tick count restarts)."""
-        super().reset(energy)
-        self._ticks = 0
 
     def step(self, *args: Any, **kwargs: Any) -> Dissipation:
         """Pass-through, NaN from tick 20."""
