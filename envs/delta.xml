@@ -15,12 +15,13 @@
   contype = conaffinity = 0 and contacts are disabled; the wall force comes from the haptic loop.
   The operator's hand is the body "hand" (its mass rides on the handle; gravity-compensated, as
   the operator carries their own arm) plus the stiffness and damping of the platform slides,
-  whose spring reference (qpos_spring) is the hand target. timestep, slide stiffness/damping,
-  gravity compensation and the torque ranges are overwritten at run time by haptic_gym.
+  whose spring reference (qpos_spring) is the hand target. timestep, integrator, slide
+  stiffness/damping, joint friction, gravity compensation and the torque ranges are overwritten
+  at run time by haptic_gym (defaults: RK4, one 0.2 ms step per tick, from the convergence study).
 -->
 <mujoco model="delta_haptic">
   <compiler angle="degree" autolimits="true"/>
-  <option timestep="0.0001" integrator="Euler" solver="Newton" iterations="10" ls_iterations="10"
+  <option timestep="0.0002" integrator="RK4" solver="Newton" iterations="10" ls_iterations="10"
           tolerance="1e-10" jacobian="dense" gravity="0 0 -9.81">
     <flag contact="disable" autoreset="disable" island="disable" eulerdamp="disable"/>
   </option>
@@ -36,8 +37,11 @@
     <equality solref="0.0004 1" solimp="0.99 0.999 0.0001 0.5 2"/>
     <default class="actuated">
       <!-- armature: motor rotor inertia reflected through the capstan (1.4e-5 kg m^2 x 10^2);
-           damping: bearing + capstan viscous loss; range: mechanical stops -->
-      <joint type="hinge" axis="0 1 0" range="-50 95" armature="0.0014" damping="0.005"/>
+           damping: bearing + capstan viscous loss; range: mechanical stops; friction rows (used
+           when the sensing options add Coulomb friction) as stiff as the loop closures, so a
+           torque below the friction level creeps less than a tenth of an encoder count per s -->
+      <joint type="hinge" axis="0 1 0" range="-50 95" armature="0.0014" damping="0.005"
+             solreffriction="0.0004 1" solimpfriction="0.99 0.999 0.0001 0.5 2"/>
     </default>
     <default class="elbow">
       <joint type="hinge" damping="0.0001"/>

@@ -19,6 +19,50 @@ def _bench(args: argparse.Namespace) -> int:
         from haptic_gym.leaderboard.cli import bench_cli
 
         return bench_cli(args)
+    elif args.what == "convergence":
+        return _bench_convergence(args)
+    return 0
+
+
+def _bench_convergence(args: argparse.Namespace) -> int:
+    """``haptic-gym bench convergence``: every suite cell under each physics setting."""
+    import json
+    import os
+
+    from haptic_gym.convergence import convergence_markdown, run_study
+    from haptic_gym.leaderboard.suite import load_suite
+    from haptic_gym.passivity import list_controllers
+
+    suite = load_suite(args.suite)
+    cells = [
+        {
+            "scenario": e.scenario,
+            "device": e.device,
+            "duration_s": e.duration,
+            "seeds": list(e.seeds),
+        }
+        for e in suite.entries
+    ]
+    if args.seeds is not None:
+        for c in cells:
+            c["seeds"] = list(range(args.seeds))
+    controllers = args.controllers.split(",") if args.controllers else list(list_controllers())
+    study = run_study(
+        cells,
+        controllers,
+        sensing=args.sensing,
+        workers=args.workers or min(2, os.cpu_count() or 1),
+        progress=True,
+    )
+    text = convergence_markdown(study, cells_table=not args.summary)
+    print(text)
+    if args.out:
+        os.makedirs(args.out, exist_ok=True)
+        with open(os.path.join(args.out, "convergence.json"), "w", encoding="utf-8") as f:
+            json.dump(study, f, indent=1)
+        with open(os.path.join(args.out, "convergence.md"), "w", encoding="utf-8") as f:
+            f.write(convergence_markdown(study) + "\n")
+        print(f"wrote {args.out}/convergence.json and convergence.md", file=sys.stderr)
     return 0
 
 
@@ -39,6 +83,7 @@ def _run(args: argparse.Namespace) -> int:
             observer=args.observer,
             progress=not args.json,
             port=args.port,
+            sensing=args.sensing,
         )
     except ValueError as exc:
         print(f"haptic-gym run: error: {exc}", file=sys.stderr)
@@ -77,10 +122,18 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="haptic-gym", description="Benchmark for haptic stabilizers.")
     sub = p.add_subparsers(dest="command", required=True)
     b = sub.add_parser("bench", help="speed benchmarks (ratios against a same-run baseline)")
-    b.add_argument("what", choices=["controllers", "env", "leaderboard"])
+    b.add_argument("what", choices=["controllers", "env", "leaderboard", "convergence"])
     b.add_argument("--ticks", type=int, default=10_000, help="controller ticks (default 10000)")
     b.add_argument("--seconds", type=float, default=2.0, help="simulated seconds per env run")
     b.add_argument("--seed", type=int, default=0)
+    c = b.add_argument_group("convergence")
+    c.add_argument("--suite", default="suite-v0", help="suite whose cells are studied")
+    c.add_argument("--controllers", default=None, help="comma-separated (default: all built-in)")
+    c.add_argument("--sensing", default="ideal", help="sensing preset (ideal or realistic)")
+    c.add_argument("--seeds", type=int, default=None, help="seeds 0..N-1 (default: the suite's)")
+    c.add_argument("--workers", type=int, default=None, help="processes (default 2)")
+    c.add_argument("--summary", action="store_true", help="print only the summary table")
+    c.add_argument("--out", default=None, help="also write convergence.json/.md here")
     b.set_defaults(func=_bench)
     r = sub.add_parser("run", help="run one scenario episode and print its metrics")
     r.add_argument("--controller", default="prioritized-box", help="PC name or pkg.mod:Class")
@@ -90,6 +143,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--duration", type=float, default=None, help="episode length (s)")
     r.add_argument("--observer", default="displacement", choices=["displacement", "power"])
     r.add_argument("--port", default="joint", choices=["joint", "cartesian"])
+    r.add_argument("--sensing", default="ideal", choices=["ideal", "realistic"])
     r.add_argument("--plot", default=None, help="write a figure in the paper's layout here")
     r.add_argument("--json", action="store_true", help="print the metrics as JSON")
     r.set_defaults(func=_run)

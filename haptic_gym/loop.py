@@ -2,10 +2,12 @@
 
 One tick (``Ts = 0.2 ms``), in order:
 
-1. read the three encoders (the actuated hinge angles; optional quantization to
-   ``encoder_resolution`` rad) and book the **true** port energy of the last tick,
-   ``E_true -= τ_applied(k-1)·Δq_true`` (J; the work the saturated motors really did);
-2. velocity by backward difference ``q̇ = Δq_enc / Ts`` (optional first-order low-pass);
+1. read the three encoders (the actuated hinge angles, quantized to the encoder's quantum when
+   the sensing options have one) and book the **true** port energy of the last tick,
+   ``E_true -= τ_applied(k-1)·Δq_true`` (J; the work the motors really did);
+2. velocity estimate (:mod:`haptic_gym.device.options`): backward difference
+   ``q̇ = Δq_enc / Ts``, a first-order low-pass of it, or the slope of a least-squares line
+   through the last few samples;
 3. closed-form FK and the Jacobian pieces (:func:`haptic_gym.device.kinematics.fk_jac`);
 4. wall force along ``+z`` (:class:`haptic_gym.world.wall.Wall`; ``K``, ``±b``, unilateral);
 5. map to the controller's port: joint (``f_ref = Jᵀ f``, ``v = q̇``, ``f_max = τ_max``) or
@@ -18,9 +20,15 @@ One tick (``Ts = 0.2 ms``), in order:
 7. ``pc.step(f_ref, v, f_max, dx, f_held)``: the displacement observer charges the torque
    (force) actually held over the last tick against the measured displacement ``dx``;
 8. ``τ_cmd = f_cmd`` (joint port) or ``Jᵀ f_cmd`` (Cartesian port);
-9. saturation ``τ_applied = clip(τ_cmd, ±τ_max·scale)`` (both kept);
+9. saturation ``clip(τ_cmd, ±τ_max·scale)``; then the computation delay (the command reaches
+   the amplifier ``delay_ticks`` later) and the amplifier's first-order lag (the tick's mean of
+   its response) give ``τ_applied``, the torque the motors apply over this tick;
 10. zero-order hold: ``τ_applied`` goes to ``data.ctrl`` and MuJoCo takes ``substeps`` steps of
-    ``Ts / substeps`` (one ``mj_step(..., nstep=substeps)`` call).
+    ``Ts / substeps`` with the chosen integrator (one ``mj_step(..., nstep=substeps)`` call).
+
+Physics defaults: MuJoCo's RK4 with one substep per tick, chosen by the convergence study
+(:mod:`haptic_gym.convergence`, ``docs/env.md``): every scored metric of the default suite
+within its tolerance of RK4 with 4 substeps.
 
 The operator's hand (mass on the handle, stiffness and damping of the platform slides towards
 the hand target) is integrated by MuJoCo; the loop moves the target by ``v_target·Ts`` per tick.
@@ -43,18 +51,29 @@ import numpy as np
 
 from haptic_gym.device.actuators import Actuators
 from haptic_gym.device.kinematics import fk_jac, inv3
-from haptic_gym.device.model import DeltaDevice
+from haptic_gym.device.model import INTEGRATORS, DeltaDevice
+from haptic_gym.device.options import DeviceOptions, device_options
 from haptic_gym.envs.hand import HandImpedance
 from haptic_gym.metrics import EXCESS_TOL, PULL_TOL
 from haptic_gym.world.wall import Wall
 
-__all__ = ["DEFAULT_SUBSTEPS", "LOOP_RATE", "PORTS", "TRACE_FIELDS", "TS", "HapticLoop"]
+__all__ = [
+    "DEFAULT_INTEGRATOR",
+    "DEFAULT_SUBSTEPS",
+    "LOOP_RATE",
+    "PORTS",
+    "TRACE_FIELDS",
+    "TS",
+    "HapticLoop",
+]
 
 #: Haptic loop rate (Hz) and period (s).
 LOOP_RATE = 5000
 TS = 1.0 / LOOP_RATE
-#: Physics substeps per tick, chosen by the drop test in ``docs/env.md``.
-DEFAULT_SUBSTEPS = 2
+#: MuJoCo integrator and physics substeps per tick, chosen by the convergence study
+#: (``docs/env.md``, ``haptic-gym bench convergence``).
+DEFAULT_INTEGRATOR = "RK4"
+DEFAULT_SUBSTEPS = 1
 PORTS = ("joint", "cartesian")
 
 #: Per-tick trace columns: (name, width, unit, meaning). "port" = the controller's coordinates
@@ -75,7 +94,7 @@ TRACE_FIELDS: tuple[tuple[str, int, str, str], ...] = (
     ("f_cmd", 3, "port", "PC output"),
     ("tau_ref", 3, "N·m", "scaled reference in joint torques"),
     ("tau_cmd", 3, "N·m", "commanded joint torques (before saturation)"),
-    ("tau_applied", 3, "N·m", "torques the motors applied (after saturation), held this tick"),
+    ("tau_applied", 3, "N·m", "torques the motors applied this tick (saturated, delayed, lagged)"),
     ("tau_max", 3, "N·m", "effective per-joint limits"),
     ("f_applied", 3, "N", "Cartesian force the applied torques render, J^-T tau_applied"),
     ("f_cmd_cart", 3, "N", "Cartesian force the commanded torques would render, J^-T tau_cmd"),
@@ -108,9 +127,10 @@ class HapticLoop:
         actuators: Torque limits and scales; FAULHABER/capstan defaults when ``None``.
         port: ``"joint"`` (default) or ``"cartesian"``.
         substeps: Physics steps per tick (>= 1).
-        encoder_resolution: Encoder quantum at the joint (rad); ``None`` = exact angles.
-        velocity_cutoff: Cut-off (Hz) of a first-order low-pass on the velocity estimate;
-            ``None`` = raw backward difference.
+        integrator: MuJoCo integrator (:data:`haptic_gym.device.model.INTEGRATORS`).
+        sensing: Sensing and actuation options: a preset name (``"ideal"``, the default, or
+            ``"realistic"``), a mapping of overrides, or
+            :class:`haptic_gym.device.options.DeviceOptions`.
 
     Attributes:
         tick: Ticks run since :meth:`reset`.
@@ -133,32 +153,24 @@ class HapticLoop:
         actuators: Actuators | None = None,
         port: str = "joint",
         substeps: int = DEFAULT_SUBSTEPS,
-        encoder_resolution: float | None = None,
-        velocity_cutoff: float | None = None,
+        integrator: str = DEFAULT_INTEGRATOR,
+        sensing: DeviceOptions | str | dict | None = None,
     ) -> None:
         if port not in PORTS:
             raise ValueError(f"port must be one of {PORTS}, got {port!r}")
         if not (isinstance(substeps, (int, np.integer)) and substeps >= 1):
             raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
-        if encoder_resolution is not None and not (
-            math.isfinite(encoder_resolution) and encoder_resolution > 0.0
-        ):
-            raise ValueError(
-                f"encoder_resolution must be > 0 rad or None, got {encoder_resolution!r}"
-            )
-        if velocity_cutoff is not None and not (
-            math.isfinite(velocity_cutoff) and velocity_cutoff > 0.0
-        ):
-            raise ValueError(f"velocity_cutoff must be > 0 Hz or None, got {velocity_cutoff!r}")
+        if integrator not in INTEGRATORS:
+            raise ValueError(f"unknown integrator {integrator!r}; known: {', '.join(INTEGRATORS)}")
+        self.options = device_options(sensing)
         self.device = device if device is not None else DeltaDevice()
         self.wall = wall if wall is not None else Wall()
         self.hand = hand if hand is not None else HandImpedance()
         self.actuators = actuators if actuators is not None else Actuators()
         self.port = port
         self.substeps = int(substeps)
+        self.integrator = integrator
         self.ts = TS
-        self.encoder_resolution = encoder_resolution
-        self.velocity_cutoff = velocity_cutoff
         self.pc = controller
         self._trace_buf: np.ndarray | None = None
         self._trace_n = 0
@@ -171,6 +183,9 @@ class HapticLoop:
         """Push the wall, hand, limits and timestep into the MuJoCo model (call after edits)."""
         dev, m = self.device, self.device.model
         dev.set_timestep(self.ts / self.substeps)
+        dev.set_integrator(self.integrator)
+        o = self.options
+        dev.set_joint_friction(o.coulomb_friction, o.viscous_friction)
         dev.set_torque_range(self.actuators.limits)
         dev.set_wall_height(self.wall.height)
         h = self.hand
@@ -245,6 +260,15 @@ class HapticLoop:
         self._q_enc = qe
         self._vel = (0.0, 0.0, 0.0)
         self._tau_held = (0.0, 0.0, 0.0)
+        o = self.options
+        # least-squares window: the last ``velocity_window`` encoder samples (a device at rest)
+        nw = o.velocity_window if o.velocity == "lsq" else 0
+        self._hist = [list(qe) for _ in range(nw)]
+        self._hist_i = 0
+        # computation delay: commands waiting for the amplifier, oldest first (ring)
+        self._pending = [(0.0, 0.0, 0.0) for _ in range(o.delay_ticks)]
+        self._pending_i = 0
+        self._tau_amp = (0.0, 0.0, 0.0)  # amplifier output at the end of the last tick (N·m)
         r = fk_jac(qe[0], qe[1], qe[2], dev.kin.consts)
         self._x_prev = (r[0], r[1], r[2])
         self._f_held_cart = (0.0, 0.0, 0.0)
@@ -267,8 +291,24 @@ class HapticLoop:
         self.trace_overflow = False
         self._clear_run_stats()
 
+    @property
+    def physics(self) -> dict[str, object]:
+        """The physics and sensing settings a result depends on (for results files)."""
+        return {
+            "integrator": self.integrator,
+            "substeps": self.substeps,
+            "timestep_s": self.ts / self.substeps,
+            "sensing": self.options.name,
+            "sensing_options": self.options.to_dict(),
+        }
+
+    @property
+    def encoder_angles(self) -> tuple[float, float, float]:
+        """The actuated joint angles as the encoders last read them (rad)."""
+        return self._q_enc
+
     def _quantize(self, q: tuple[float, float, float]) -> tuple[float, float, float]:
-        res = self.encoder_resolution
+        res = self.options.quantum
         if res is None:
             return q
         return tuple(round(a / res) * res for a in q)  # type: ignore[return-value]
@@ -371,14 +411,28 @@ class HapticLoop:
         sin, cos, sqrt = math.sin, math.cos, math.sqrt
         ts = self.ts
         inv_ts = 1.0 / ts
-        res_q = self.encoder_resolution
+        opts = self.options
+        res_q = opts.quantum
         quant = res_q is not None
-        if self.velocity_cutoff is not None:
-            lp = math.exp(-2.0 * math.pi * self.velocity_cutoff * ts)
-            filt = True
+        filt = opts.velocity == "lowpass"
+        lp = math.exp(-2.0 * math.pi * opts.velocity_cutoff * ts) if filt else 0.0
+        lsq = opts.velocity == "lsq"
+        hist = self._hist
+        nw = len(hist)
+        hi = self._hist_i
+        # slope of the least-squares line through samples aged 0..nw-1 ticks: sum_i c_i q_i
+        lsq_c = [(0.5 * (nw - 1) - i) * 12.0 / (nw * (nw * nw - 1)) * inv_ts for i in range(nw)]
+        pending = self._pending
+        nd = len(pending)
+        pi_ = self._pending_i
+        amp = opts.amplifier_bandwidth is not None
+        if amp:
+            lam = 2.0 * math.pi * opts.amplifier_bandwidth * ts
+            amp_a = math.exp(-lam)
+            amp_g = (1.0 - amp_a) / lam  # the tick's mean of the first-order response
         else:
-            lp = 0.0
-            filt = False
+            amp_a = amp_g = 0.0
+        y0, y1, y2 = self._tau_amp
         wall = self.wall
         zw = wall.height
         kw = wall.stiffness
@@ -449,6 +503,20 @@ class HapticLoop:
                 w0 = lp * w0 + (1.0 - lp) * d0 * inv_ts
                 w1 = lp * w1 + (1.0 - lp) * d1 * inv_ts
                 w2 = lp * w2 + (1.0 - lp) * d2 * inv_ts
+            elif lsq:
+                slot = hist[hi]
+                slot[0] = t0
+                slot[1] = t1
+                slot[2] = t2
+                w0 = w1 = w2 = 0.0
+                j = hi
+                for c in lsq_c:
+                    slot = hist[j]
+                    w0 += c * slot[0]
+                    w1 += c * slot[1]
+                    w2 += c * slot[2]
+                    j = j - 1 if j else nw - 1
+                hi = hi + 1 if hi + 1 < nw else 0
             else:
                 w0 = d0 * inv_ts
                 w1 = d1 * inv_ts
@@ -658,6 +726,22 @@ class HapticLoop:
                 h2 = -lim2
             if over:
                 n_viol += 1
+            # computation delay, then the amplifier: the torque applied over this tick
+            if nd:
+                u0, u1, u2 = pending[pi_]
+                pending[pi_] = (h0, h1, h2)
+                pi_ = pi_ + 1 if pi_ + 1 < nd else 0
+                h0, h1, h2 = u0, u1, u2
+            if amp:
+                u0 = h0
+                u1 = h1
+                u2 = h2
+                h0 = u0 + (y0 - u0) * amp_g
+                h1 = u1 + (y1 - u1) * amp_g
+                h2 = u2 + (y2 - u2) * amp_g
+                y0 = u0 + (y0 - u0) * amp_a
+                y1 = u1 + (y1 - u1) * amp_a
+                y2 = u2 + (y2 - u2) * amp_a
             if contact and (a02 * k0 / b0 + a12 * k1 / b1 + a22 * k2 / b2) < pull_tol:
                 n_inv += 1  # commanded force pulls into the wall
             if cart:
@@ -766,6 +850,9 @@ class HapticLoop:
         self._q_enc = (o0, o1, o2)
         self._vel = (w0, w1, w2)
         self._tau_held = (h0, h1, h2)
+        self._tau_amp = (y0, y1, y2)
+        self._hist_i = hi
+        self._pending_i = pi_
         self._x_prev = (xp, yp, zp)
         self._f_held_cart = (fh0, fh1, fh2)
         self.energy_true = e_true

@@ -7,7 +7,7 @@ import pytest
 
 from haptic_gym.envs.bench import drop_test
 from haptic_gym.envs.hand import HandImpedance
-from haptic_gym.loop import DEFAULT_SUBSTEPS, TRACE_FIELDS, HapticLoop
+from haptic_gym.loop import DEFAULT_INTEGRATOR, DEFAULT_SUBSTEPS, TRACE_FIELDS, HapticLoop
 from haptic_gym.passivity import make_controller
 from haptic_gym.world.wall import Wall
 
@@ -30,15 +30,19 @@ def window(tr: dict, t0: float, t1: float) -> np.ndarray:
     return (tr["t"] >= t0) & (tr["t"] < t1)
 
 
-def test_default_substeps_rebound_at_least_the_drop() -> None:
-    """Undamped wall, free device dropped on it: the held torque must generate energy."""
+def test_default_physics_drop_rebound_is_converged() -> None:
+    """Undamped wall, free device dropped on it: the torque held over each tick generates
+    energy (rebound above the drop), and the default physics (RK4×1) rebounds as high as RK4
+    refined 4×, while the first wave's Euler×2 stays well below (the integrator's own damping
+    hid part of the zero-order-hold leak)."""
+    assert (DEFAULT_INTEGRATOR, DEFAULT_SUBSTEPS) == ("RK4", 1)
     for drop in (0.005, 0.010, 0.020):
-        assert drop_test(DEFAULT_SUBSTEPS, drop) > drop * 1.01
-    # More substeps -> closer to continuous physics -> more of the zero-order-hold leak;
-    # one substep (physics step = control step) hides nearly all of it.
-    one, default, many = (drop_test(k, 0.010) for k in (1, DEFAULT_SUBSTEPS, 10))
-    assert one < default < many
-    assert one - 0.010 < 0.1 * (many - 0.010)
+        default = drop_test(DEFAULT_SUBSTEPS, drop)
+        refined = drop_test(4, drop, integrator="RK4")
+        assert default > drop * 1.05
+        assert default == pytest.approx(refined, rel=2e-3)
+    euler = drop_test(2, 0.010, integrator="Euler")
+    assert abs(euler - drop_test(4, 0.010, integrator="RK4")) > 0.02 * 0.010
 
 
 def test_trace_has_every_field_and_observer_equals_true_energy() -> None:
@@ -144,5 +148,9 @@ def test_loop_rejects_bad_configuration() -> None:
         HapticLoop(pc, port="polar")
     with pytest.raises(ValueError, match="substeps"):
         HapticLoop(pc, substeps=0)
-    with pytest.raises(ValueError, match="encoder_resolution"):
-        HapticLoop(pc, encoder_resolution=-1.0)
+    with pytest.raises(ValueError, match="integrator"):
+        HapticLoop(pc, integrator="leapfrog")
+    with pytest.raises(ValueError, match="sensing preset 'noisy'"):
+        HapticLoop(pc, sensing="noisy")
+    with pytest.raises(ValueError, match="encoder_cpr"):
+        HapticLoop(pc, sensing={"encoder_cpr": -4096})

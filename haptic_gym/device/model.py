@@ -33,9 +33,9 @@ joint torque limit         2.24 N·m    = 0.224 N·m × 10; ≈36 N vertically a
                                        paper's 25 N mean contact force
 =========================  ==========  =======================================================
 
-Coulomb friction of the motors (3863 CR: 6.5 mN·m, ×10 at the joint) is left out by default:
-it would add three friction rows to every solver call and hide the very energy leak the
-benchmark is about; pass ``frictionloss`` to :class:`DeltaDevice` to add it.
+Coulomb friction of the motors (3863 CR: 6.5 mN·m, ×10 at the joint) is off in the ``ideal``
+sensing preset and on in ``realistic`` (:mod:`haptic_gym.device.options`); the loop sets it with
+:meth:`DeltaDevice.set_joint_friction` (MuJoCo ``frictionloss`` rows on the actuated hinges).
 
 The loops are closed by ``<equality><connect>`` with ``solref="0.0004 1"`` and
 ``solimp="0.99 0.999 0.0001 0.5 2"`` (FACTS: the default softness behaves like a 1.2 kN/m spring);
@@ -60,7 +60,15 @@ import mujoco
 
 from haptic_gym.device.kinematics import DeltaKinematics
 
-__all__ = ["HOME", "DeltaDevice", "load_model", "model_path"]
+__all__ = ["HOME", "INTEGRATORS", "DeltaDevice", "load_model", "model_path"]
+
+#: MuJoCo integrators by the names the project uses.
+INTEGRATORS: dict[str, mujoco.mjtIntegrator] = {
+    "Euler": mujoco.mjtIntegrator.mjINT_EULER,
+    "RK4": mujoco.mjtIntegrator.mjINT_RK4,
+    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+}
 
 #: Default handle position (m, base frame): the platform body's reference position.
 HOME = (0.0, 0.0, -0.15)
@@ -92,7 +100,6 @@ class DeltaDevice:
 
     Args:
         model: A compiled model; ``None`` loads the packaged ``delta.xml``.
-        frictionloss: Coulomb friction of each actuated joint (N·m), 0 by default.
         gravity_balanced: Cancel gravity on the device links (counterweights or software
             compensation outside the torque budget); the hand body is always compensated.
 
@@ -107,7 +114,6 @@ class DeltaDevice:
     def __init__(
         self,
         model: mujoco.MjModel | None = None,
-        frictionloss: float = 0.0,
         gravity_balanced: bool = True,
     ) -> None:
         m = load_model() if model is None else model
@@ -138,9 +144,9 @@ class DeltaDevice:
         self._link_bodies = [
             m.body(f"{part}_{i}").id for i in range(3) for part in ("upper", "fore")
         ] + [self.body_platform]
+        #: The model's own viscous damping of the actuated hinges (N·m·s/rad).
+        self.model_joint_damping = tuple(float(m.dof_damping[a]) for a in self.dadr_base)
         self.set_gravity_balanced(gravity_balanced)
-        for j in jid:
-            m.dof_frictionloss[m.jnt_dofadr[j]] = float(frictionloss)
 
     # ------------------------------------------------------------------ geometry
     def _read_kinematics(self) -> DeltaKinematics:
@@ -170,6 +176,33 @@ class DeltaDevice:
         if not (math.isfinite(dt) and dt > 0.0):
             raise ValueError(f"timestep must be > 0 s, got {dt!r}")
         self.model.opt.timestep = float(dt)
+
+    def set_integrator(self, name: str) -> None:
+        """MuJoCo integrator by name: ``"Euler"``, ``"RK4"``, ``"implicit"`` or ``"implicitfast"``.
+
+        Raises:
+            ValueError: For an unknown name (listing the known ones).
+        """
+        try:
+            self.model.opt.integrator = INTEGRATORS[name]
+        except (KeyError, TypeError):
+            raise ValueError(
+                f"unknown integrator {name!r}; known: {', '.join(INTEGRATORS)}"
+            ) from None
+
+    @property
+    def integrator(self) -> str:
+        """The model's integrator name (a key of :data:`INTEGRATORS`)."""
+        code = int(self.model.opt.integrator)
+        return next(k for k, v in INTEGRATORS.items() if int(v) == code)
+
+    def set_joint_friction(self, coulomb: float, viscous: float | None) -> None:
+        """Friction of the actuated hinges: Coulomb (N·m, MuJoCo ``frictionloss``) and viscous
+        (N·m·s/rad; ``None`` restores the model's own damping)."""
+        m = self.model
+        for k, a in enumerate(self.dadr_base):
+            m.dof_frictionloss[a] = float(coulomb)
+            m.dof_damping[a] = self.model_joint_damping[k] if viscous is None else float(viscous)
 
     def set_torque_range(self, limits: tuple[float, float, float]) -> None:
         """MuJoCo-side actuator ranges (N·m); the loop saturates first, this is a backstop."""

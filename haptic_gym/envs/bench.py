@@ -1,7 +1,10 @@
-"""Speed benchmark of the haptic loop and the drop test that chose the substep count.
+"""Speed benchmark of the haptic loop, and the drop test (a physics check of the integrator).
 
-``bench_env`` is what ``haptic-gym bench env`` prints; ``drop_test`` is the measurement behind
-:data:`haptic_gym.loop.DEFAULT_SUBSTEPS` (see ``docs/env.md``).
+``bench_env`` is what ``haptic-gym bench env`` prints. ``drop_test`` drops the free device on an
+undamped wall: under a torque held over each tick, continuous physics rebounds higher than the
+drop (the sampled spring generates energy). It was the first wave's criterion for the substep
+count; the default physics is now chosen by the convergence study (:mod:`haptic_gym.convergence`),
+and the drop test checks that the default agrees with a refined run (``docs/env.md``).
 """
 
 from __future__ import annotations
@@ -12,7 +15,7 @@ import mujoco
 
 from haptic_gym.device.model import DeltaDevice
 from haptic_gym.envs.hand import HandImpedance
-from haptic_gym.loop import DEFAULT_SUBSTEPS, LOOP_RATE, TS, HapticLoop
+from haptic_gym.loop import DEFAULT_INTEGRATOR, DEFAULT_SUBSTEPS, LOOP_RATE, TS, HapticLoop
 from haptic_gym.passivity import BUILTIN
 from haptic_gym.world.wall import Wall
 
@@ -28,6 +31,7 @@ def drop_test(
     wall_height: float = -0.17,
     device_damping: bool = False,
     max_seconds: float = 1.0,
+    integrator: str = DEFAULT_INTEGRATOR,
 ) -> float:
     """Drop the free device onto an undamped wall; return the rebound height (m).
 
@@ -40,6 +44,7 @@ def drop_test(
     Args:
         substeps: Physics substeps per tick.
         drop: Drop height above the wall (m).
+        integrator: MuJoCo integrator.
         wall_height: Wall height (m, base frame).
         device_damping: Keep the joints' viscous damping (default off: integrator effect only).
         max_seconds: Give up after this much simulated time (s).
@@ -55,6 +60,7 @@ def drop_test(
         wall=Wall(height=wall_height, damping=0.0),
         hand=HandImpedance.none(),
         substeps=substeps,
+        integrator=integrator,
     )
     if not device_damping:
         dev.model.dof_damping[:] = 0.0  # configure() reset the slide damping only
@@ -76,22 +82,33 @@ def drop_test(
 
 
 def drop_table(
-    substeps: tuple[int, ...] = (1, 2, 3, 4, 5, 10, 20),
+    settings: tuple[tuple[str, int], ...] = (
+        ("Euler", 1),
+        ("Euler", 2),
+        ("Euler", 20),
+        ("RK4", 1),
+        ("RK4", 2),
+        ("RK4", 4),
+    ),
     drops: tuple[float, ...] = (0.005, 0.010, 0.020),
     device_damping: bool = False,
 ) -> str:
-    """Markdown table of rebound heights (mm) per substep count and drop height."""
-    head = "| substeps | " + " | ".join(f"drop {d * 1e3:.0f} mm" for d in drops) + " |"
-    lines = [head, "|---:|" + "---:|" * len(drops)]
-    for k in substeps:
-        cells = [f"{drop_test(k, d, device_damping=device_damping) * 1e3:.3f}" for d in drops]
-        lines.append(f"| {k} | " + " | ".join(cells) + " |")
+    """Markdown table of rebound heights (mm) per (integrator, substeps) and drop height."""
+    head = "| physics | " + " | ".join(f"drop {d * 1e3:.0f} mm" for d in drops) + " |"
+    lines = [head, "|---|" + "---:|" * len(drops)]
+    for integ, k in settings:
+        cells = [
+            f"{drop_test(k, d, device_damping=device_damping, integrator=integ) * 1e3:.3f}"
+            for d in drops
+        ]
+        lines.append(f"| {integ}×{k} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
 def _bare_rate(seconds: float, substeps: int) -> float:
     dev = DeltaDevice()
     dev.set_timestep(TS / substeps)
+    dev.set_integrator(DEFAULT_INTEGRATOR)
     dev.assemble((0.0, 0.0, -0.165))
     m, d = dev.model, dev.data
     n = int(seconds * LOOP_RATE)

@@ -16,7 +16,7 @@ from gymnasium import spaces
 from haptic_gym.device.actuators import TAU_MAX, Actuators
 from haptic_gym.device.model import DeltaDevice
 from haptic_gym.envs.hand import HandImpedance
-from haptic_gym.loop import DEFAULT_SUBSTEPS, LOOP_RATE, TS, HapticLoop
+from haptic_gym.loop import DEFAULT_INTEGRATOR, DEFAULT_SUBSTEPS, LOOP_RATE, TS, HapticLoop
 from haptic_gym.world.wall import PAPER_DAMPING, PAPER_STIFFNESS, Wall
 
 __all__ = [
@@ -118,10 +118,12 @@ class HapticWallEnv(gym.Env):
 
     The device (MuJoCo, three actuated base hinges, loops closed by equality constraints) runs
     a 5 kHz haptic loop (:class:`haptic_gym.loop.HapticLoop`): encoders, velocity estimate,
-    closed-form FK and Jacobian, the wall force (``K = 20000 N/m``, ``b = 130 N·s/m``; with
-    ``active_wall=True`` the damping sign is flipped, as in the paper's experiments), the
-    passivity controller under test, saturation of the motors (FAULHABER 3890 CR through a
-    10:1 capstan: 2.24 N·m per joint), a zero-order hold and physics substeps. The operator's
+    closed-form FK and Jacobian, the wall force (``K = 20000 N/m``, ``b = 130 N·s/m``; by
+    default ``active_wall=True``: the damping sign is flipped, as in the paper's experiments
+    and every benchmark result), the passivity controller under test, saturation of the motors
+    (FAULHABER 3890 CR through a 10:1 capstan: 2.24 N·m per joint), a zero-order hold and the
+    physics (MuJoCo RK4, one step per 0.2 ms tick: converged, ``docs/env.md``). Sensing and
+    actuation follow the ``sensing`` preset (``"ideal"`` by default). The operator's
     hand is a mass-spring-damper (0.5 kg, 300 N/m, 6.5 N·s/m) pulling the handle towards a
     hand target; the agent moves the target. Frames: base frame, ``z`` up, the device hangs
     below the base, home at ``(0, 0, -0.15) m``, the wall at ``wall_height`` (default
@@ -225,7 +227,8 @@ class HapticWallEnv(gym.Env):
         observer: ``"displacement"`` (default, sampled-data exact) or ``"power"``; used when
             ``controller`` is a name.
         port: ``"joint"`` (default: exact per-actuator limits) or ``"cartesian"``.
-        active_wall: Flip the wall damping's sign (the paper's destabilizing wall).
+        active_wall: Flip the wall damping's sign (the paper's destabilizing wall; the
+            default, as in every benchmark result). ``False`` renders the passive wall.
         wall_height: Wall surface height (m, base frame).
         wall_stiffness: ``K`` (N/m).
         wall_damping: ``b`` (N·s/m), >= 0 (the sign is set by ``active_wall``).
@@ -242,9 +245,13 @@ class HapticWallEnv(gym.Env):
         start_position: Handle start (m); ``None`` = home ``(0, 0, -0.15)``.
         reset_noise: Half-width of the uniform noise added to the start position (m), drawn
             from ``self.np_random``; the target starts on the handle.
-        substeps: Physics substeps per 0.2 ms tick.
-        encoder_resolution: Encoder quantum at the joint (rad), ``None`` = exact.
-        velocity_cutoff: Low-pass cut-off on the velocity estimate (Hz), ``None`` = off.
+        substeps: Physics substeps per 0.2 ms tick (default 1, from the convergence study).
+        integrator: MuJoCo integrator (default ``"RK4"``, from the convergence study).
+        sensing: Sensing and actuation: ``"ideal"`` (default: exact encoders, backward
+            difference, no friction beyond the joints' damping, no amplifier lag or delay),
+            ``"realistic"`` (encoder quantum, filtered velocity, Coulomb friction, amplifier
+            lag, one tick of delay; :mod:`haptic_gym.device.options`), or a dict of
+            overrides.
         reward_mode: ``"adversarial"``, ``"anisotropic"`` or ``"zero"``.
         reward_weights: Weights of the reward terms (dict, missing = the default in
             :data:`DEFAULT_REWARD_WEIGHTS`).
@@ -267,7 +274,7 @@ class HapticWallEnv(gym.Env):
         controller: Any = DEFAULT_CONTROLLER,
         observer: str = "displacement",
         port: str = "joint",
-        active_wall: bool = False,
+        active_wall: bool = True,
         wall_height: float = -0.17,
         wall_stiffness: float = PAPER_STIFFNESS,
         wall_damping: float = PAPER_DAMPING,
@@ -282,8 +289,8 @@ class HapticWallEnv(gym.Env):
         start_position: Sequence[float] | None = None,
         reset_noise: float = 0.002,
         substeps: int = DEFAULT_SUBSTEPS,
-        encoder_resolution: float | None = None,
-        velocity_cutoff: float | None = None,
+        integrator: str = DEFAULT_INTEGRATOR,
+        sensing: Any = "ideal",
         reward_mode: str = "adversarial",
         reward_weights: dict[str, float] | None = None,
         record_trace: bool = False,
@@ -355,8 +362,8 @@ class HapticWallEnv(gym.Env):
             actuators=Actuators(tau_max, torque_scale),
             port=port,
             substeps=substeps,
-            encoder_resolution=encoder_resolution,
-            velocity_cutoff=velocity_cutoff,
+            integrator=integrator,
+            sensing=sensing,
         )
         home = device.home
         self.start_position = (
@@ -448,7 +455,7 @@ class HapticWallEnv(gym.Env):
         v_ok = (end - tgt) / self.dt
         clipped = bool(np.any(np.abs(v_ok - v) > 1e-12))
         loop.set_target_velocity(tuple(v_ok.tolist()))
-        q0 = loop._q_enc
+        q0 = loop.encoder_angles
         loop.run(self.ticks_per_step)
         self._steps += 1
         n = max(loop.run_ticks, 1)
@@ -533,7 +540,8 @@ class HapticWallEnv(gym.Env):
         if "anisotropy" in on and share > 0.0:
             dt = n * TS
             qd = sorted(
-                (abs(b - a) / dt for a, b in zip(q0, loop._q_enc, strict=True)), reverse=True
+                (abs(b - a) / dt for a, b in zip(q0, loop.encoder_angles, strict=True)),
+                reverse=True,
             )
             if math.isfinite(qd[0]) and qd[0] > 0.0:
                 ratio = qd[0] / max(qd[1], 1e-9)
