@@ -61,7 +61,7 @@ def test_encoder_angles_are_whole_counts() -> None:
 
 
 def test_lowpass_velocity_matches_an_offline_filter() -> None:
-    loop, tr = run({"velocity": "lowpass", "velocity_cutoff": 300.0})
+    _loop, tr = run({"velocity": "lowpass", "velocity_cutoff": 300.0})
     a = math.exp(-2 * math.pi * 300.0 * TS)
     dq = np.diff(tr["q"], axis=0, prepend=tr["q"][:1]) / TS
     expect = signal.lfilter([1 - a], [1, -a], dq, axis=0)
