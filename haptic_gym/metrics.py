@@ -11,10 +11,8 @@ from collections.abc import Mapping
 
 import numpy as np
 
-#: Commanded force along the wall normal below this (N) counts as pulling into the wall.
-PULL_TOL = 1e-9
-#: Excess torque below this share of the limit is rounding, not a violation.
-EXCESS_TOL = 1e-9
+from haptic_gym.loop.trace import EXCESS_TOL, PULL_TOL
+
 
 
 def _ts(trace: Mapping) -> float:

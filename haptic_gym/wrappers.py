@@ -53,7 +53,7 @@ class PassivityWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         info = dict(info)
         info["pc_name"] = self.pc_name
         info["pc_energy"] = float(self.pc.energy)
-        info["pc_dissipated"] = float(loop.run_dissipated) if stepped else 0.0
+        info["pc_dissipated"] = float(loop.last_stats.dissipated) if stepped else 0.0
         info["pc_residual"] = max(0.0, -float(loop.last_energy_after)) if stepped else 0.0
         info["pc_alpha"] = float(loop.last_alpha) if stepped else 0.0
         info["pc_alpha_o"] = float(loop.last_alpha_o) if stepped else 0.0

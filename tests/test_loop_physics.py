@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from haptic_gym.envs.bench import drop_test
-from haptic_gym.envs.hand import HandImpedance
+from haptic_gym.world.hand import HandImpedance
 from haptic_gym.loop import DEFAULT_INTEGRATOR, DEFAULT_SUBSTEPS, TRACE_FIELDS, HapticLoop
 from haptic_gym.passivity import make_controller
 from haptic_gym.world.wall import Wall

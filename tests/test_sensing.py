@@ -121,7 +121,7 @@ def test_true_energy_books_the_applied_torque_under_delay_and_lag() -> None:
 def test_coulomb_friction_holds_a_small_torque() -> None:
     """Out of contact, no hand: a constant joint torque below the Coulomb level moves nothing,
     above it the joint turns."""
-    from haptic_gym.envs.hand import HandImpedance
+    from haptic_gym.world.hand import HandImpedance
 
     class Const:
         name = "const"

@@ -48,6 +48,7 @@ from __future__ import annotations
 import importlib.resources
 import math
 import os
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -59,6 +60,9 @@ if "MUJOCO_GL" not in os.environ and not (
 import mujoco
 
 from haptic_gym.device.kinematics import DeltaKinematics
+
+if TYPE_CHECKING:
+    from haptic_gym.world.hand import HandImpedance
 
 __all__ = ["HOME", "INTEGRATORS", "DeltaDevice", "load_model", "model_path"]
 
@@ -203,6 +207,32 @@ class DeltaDevice:
         for k, a in enumerate(self.dadr_base):
             m.dof_frictionloss[a] = float(coulomb)
             m.dof_damping[a] = self.model_joint_damping[k] if viscous is None else float(viscous)
+
+    def set_hand(self, hand: HandImpedance) -> None:
+        """Write the operator's hand into the model: its mass rides on the handle (body
+        ``hand``), its stiffness (N/m) and damping (N·s/m) are those of the platform slides."""
+        m = self.model
+        m.body_mass[self.body_hand] = hand.mass
+        inertia = max(hand.mass, 1e-9) * 1e-4
+        m.body_inertia[self.body_hand] = (inertia, inertia, inertia)
+        for j, dof in zip(self.jid_slide, self.dadr_slide, strict=True):
+            m.jnt_stiffness[j] = hand.stiffness
+            m.dof_damping[dof] = hand.damping
+
+    def set_hand_target(self, target: tuple[float, float, float]) -> None:
+        """Put the hand target at ``target`` (m): the slides' spring reference and the drawn
+        marker."""
+        for j in range(3):
+            self.model.qpos_spring[self.qadr_slide[j]] = target[j] - self.home[j]
+        self.data.mocap_pos[self.mocap_target] = target
+
+    def set_hand_target_velocity(
+        self, velocity: tuple[float, float, float], damping: float
+    ) -> None:
+        """The ``b·v_target`` half of the hand damper (N): a generalized force on each slide,
+        for a target moving at ``velocity`` (m/s) with hand damping ``damping`` (N·s/m)."""
+        for j in range(3):
+            self.data.qfrc_applied[self.dadr_slide[j]] = damping * velocity[j]
 
     def set_torque_range(self, limits: tuple[float, float, float]) -> None:
         """MuJoCo-side actuator ranges (N·m); the loop saturates first, this is a backstop."""

@@ -14,7 +14,7 @@ import time
 import mujoco
 
 from haptic_gym.device.model import DeltaDevice
-from haptic_gym.envs.hand import HandImpedance
+from haptic_gym.world.hand import HandImpedance
 from haptic_gym.loop import DEFAULT_INTEGRATOR, DEFAULT_SUBSTEPS, LOOP_RATE, TS, HapticLoop
 from haptic_gym.passivity import BUILTIN
 from haptic_gym.world.wall import Wall
@@ -134,8 +134,7 @@ def _loop_rate(controller: str, seconds: float, substeps: int, active: bool) -> 
     contact = 0
     t0 = time.perf_counter()
     for _ in range(n // per):
-        loop.run(per)
-        contact += loop.run_contact_ticks
+        contact += loop.run(per).contact_ticks
     dt = time.perf_counter() - t0
     return (n // per) * per / dt, contact
 

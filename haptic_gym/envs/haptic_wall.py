@@ -15,8 +15,8 @@ from gymnasium import spaces
 
 from haptic_gym.device.actuators import TAU_MAX, Actuators
 from haptic_gym.device.model import DeltaDevice
-from haptic_gym.envs.hand import HandImpedance
-from haptic_gym.loop import DEFAULT_INTEGRATOR, DEFAULT_SUBSTEPS, LOOP_RATE, TS, HapticLoop
+from haptic_gym.world.hand import HandImpedance
+from haptic_gym.loop import DEFAULT_INTEGRATOR, DEFAULT_SUBSTEPS, LOOP_RATE, TS, HapticLoop, RunStats
 from haptic_gym.world.wall import PAPER_DAMPING, PAPER_STIFFNESS, Wall
 
 __all__ = [
@@ -456,15 +456,15 @@ class HapticWallEnv(gym.Env):
         clipped = bool(np.any(np.abs(v_ok - v) > 1e-12))
         loop.set_target_velocity(tuple(v_ok.tolist()))
         q0 = loop.encoder_angles
-        loop.run(self.ticks_per_step)
+        run = loop.run(self.ticks_per_step)
         self._steps += 1
-        n = max(loop.run_ticks, 1)
+        n = max(run.ticks, 1)
         diverged = loop.diverged
 
         f_hand = self._hand_force()
         fmag = float(np.linalg.norm(f_hand)) if np.all(np.isfinite(f_hand)) else 0.0
         obs = self._observation()
-        terms = self._reward_terms(q0, n, fmag, obs)
+        terms = self._reward_terms(q0, run, n, fmag, obs)
         reward = 0
         for k in REWARD_TERMS:
             reward += terms[k]
@@ -482,13 +482,13 @@ class HapticWallEnv(gym.Env):
             "diverged_reason": loop.diverged_reason,
             "energy_true": loop.energy_true,
             "energy_obs": loop.pc.energy,
-            "dissipated": loop.run_dissipated,
+            "dissipated": run.dissipated,
             "penetration": loop.last_penetration,
-            "max_penetration": loop.run_max_penetration,
-            "contact_ticks": loop.run_contact_ticks,
-            "violation_ticks": loop.run_violation_ticks,
-            "inversion_ticks": loop.run_inversion_ticks,
-            "scaled_ticks": loop.run_scaled_ticks,
+            "max_penetration": run.max_penetration,
+            "contact_ticks": run.contact_ticks,
+            "violation_ticks": run.violation_ticks,
+            "inversion_ticks": run.inversion_ticks,
+            "scaled_ticks": run.scaled_ticks,
             "hand_force": f_hand,
             **{f"reward_{k}": terms[k] for k in REWARD_TERMS},
             "cost_hand_force": c_hand,
@@ -504,6 +504,7 @@ class HapticWallEnv(gym.Env):
     def _reward_terms(
         self,
         q0: Sequence[float],
+        run: RunStats,
         n: int,
         hand_force: float,
         obs: np.ndarray,
@@ -512,6 +513,7 @@ class HapticWallEnv(gym.Env):
 
         Args:
             q0: Encoder joint angles at the start of the step (rad).
+            run: What the step's ticks did.
             n: Ticks run this step (>= 1).
             hand_force: Magnitude of the hand's force on the handle (N).
             obs: The observation after the step.
@@ -521,20 +523,20 @@ class HapticWallEnv(gym.Env):
         contact = obs[12] > 0.5
         fn = float(obs[8])
         if "violation" in on:
-            t["violation"] = w["violation"] * (loop.run_excess / (n * TS))
+            t["violation"] = w["violation"] * (run.excess / (n * TS))
         e1 = loop.energy_true
         if "violation_ticks" in on:
-            t["violation_ticks"] = w["violation_ticks"] * (loop.run_violation_ticks / n)
+            t["violation_ticks"] = w["violation_ticks"] * (run.violation_ticks / n)
         if "energy" in on and math.isfinite(e1) and e1 < self._energy_floor:
             t["energy"] = w["energy"] * 1000.0 * (self._energy_floor - e1)
         if math.isfinite(e1):
             self._energy_floor = min(self._energy_floor, e1)
         if "inversion" in on:
-            t["inversion"] = w["inversion"] * (loop.run_inversion_ticks / n)
+            t["inversion"] = w["inversion"] * (run.inversion_ticks / n)
         if "oscillation" in on and contact and self._prev_contact:
             den = abs(fn) + abs(self._prev_fn) + OSCILLATION_FORCE_FLOOR
             t["oscillation"] = w["oscillation"] * abs(fn - self._prev_fn) / den
-        share = loop.run_contact_ticks / n
+        share = run.contact_ticks / n
         if "contact" in on:
             t["contact"] = w["contact"] * share
         if "anisotropy" in on and share > 0.0:

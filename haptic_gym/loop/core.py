@@ -1,0 +1,381 @@
+"""The haptic loop's configuration, state and run: :class:`HapticLoop`.
+
+What one tick does is written down once, in :mod:`haptic_gym.loop.tick` (the Python tick) and
+mirrored by :mod:`haptic_gym.loop.kernel` (the compiled one). This module holds what surrounds
+it: pushing the device, wall, hand, limits, integrator and sensing options into MuJoCo,
+resetting an episode, the state carried between runs, and :meth:`HapticLoop.run`, which picks
+the tick and returns a :class:`RunStats`.
+
+Sign conventions are the project's (``docs/architecture.md``): ``f`` renders on the operator,
+``f·v`` is the power delivered to the operator, energies are what the port absorbed (passive
+while >= 0).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from haptic_gym.device.actuators import Actuators
+from haptic_gym.device.kinematics import fk_jac, inv3
+from haptic_gym.device.model import INTEGRATORS, DeltaDevice
+from haptic_gym.device.options import DeviceOptions, device_options
+from haptic_gym.loop.trace import TRACE_FIELDS, TraceBuffer
+from haptic_gym.world.hand import HandImpedance
+from haptic_gym.world.wall import Wall
+
+__all__ = [
+    "DEFAULT_INTEGRATOR",
+    "DEFAULT_SUBSTEPS",
+    "LOOP_RATE",
+    "PORTS",
+    "TICKS",
+    "TRACE_FIELDS",
+    "TS",
+    "HapticLoop",
+    "RunStats",
+]
+
+#: Haptic loop rate (Hz) and period (s).
+LOOP_RATE = 5000
+TS = 1.0 / LOOP_RATE
+#: MuJoCo integrator and physics substeps per tick, chosen by the convergence study
+#: (``docs/env.md``, ``haptic-gym bench convergence``).
+DEFAULT_INTEGRATOR = "RK4"
+DEFAULT_SUBSTEPS = 1
+PORTS = ("joint", "cartesian")
+#: Which tick :meth:`HapticLoop.run` uses: ``auto`` (compiled when numba is installed and the
+#: PC has a kernel, else Python), ``python`` or ``compiled`` (an error when it cannot).
+TICKS = ("auto", "python", "compiled")
+
+
+@dataclass(frozen=True)
+class RunStats:
+    """What one :meth:`HapticLoop.run` call did.
+
+    Attributes:
+        ticks: Ticks run (fewer than asked only on divergence).
+        contact_ticks: Ticks with the handle below the wall surface.
+        violation_ticks: Ticks with any commanded torque beyond its limit (``|τ_cmd| > τ_max``).
+        excess: Σ over ticks and joints of ``excess/τ_max · Ts`` (s).
+        inversion_ticks: Contact ticks where the commanded force pulls into the wall.
+        dissipated: Energy the PC predicts it dissipated (J).
+        scaled_ticks: Ticks whose reference was scaled into the actuator box.
+        max_penetration: Deepest penetration (m); ``-inf`` without contact.
+    """
+
+    ticks: int
+    contact_ticks: int
+    violation_ticks: int
+    excess: float
+    inversion_ticks: int
+    dissipated: float
+    scaled_ticks: int
+    max_penetration: float
+
+
+class HapticLoop:
+    """The haptic device, its wall, the operator's hand and a PC, ticked at 5 kHz.
+
+    Args:
+        controller: A :class:`haptic_gym.passivity.PassivityController` (or anything with its
+            ``step``/``reset``/``energy``).
+        device: The MuJoCo device; a new :class:`DeltaDevice` when ``None``.
+        wall: The virtual wall; the paper's passive wall when ``None``.
+        hand: The operator's hand impedance; literature defaults when ``None``.
+        actuators: Torque limits and scales; FAULHABER/capstan defaults when ``None``.
+        port: ``"joint"`` (default) or ``"cartesian"``.
+        substeps: Physics steps per tick (>= 1).
+        integrator: MuJoCo integrator (:data:`haptic_gym.device.model.INTEGRATORS`).
+        sensing: Sensing and actuation options: a preset name (``"ideal"``, the default, or
+            ``"realistic"``), a mapping of overrides, or
+            :class:`haptic_gym.device.options.DeviceOptions`.
+        tick: One of :data:`TICKS`.
+
+    Attributes:
+        tick: Ticks run since :meth:`reset`.
+        diverged: Set when the state became non-finite or MuJoCo raised a warning.
+        diverged_reason: Why, in words.
+        energy_true: True port energy so far (J).
+        target: Hand target (m).
+        last_stats: The :class:`RunStats` of the last :meth:`run`.
+        last_x, last_penetration, last_tau_cmd, last_alpha, last_alpha_o,
+        last_energy_after: The last tick's handle position (m), penetration (m), commanded
+            torque (N·m), dampings and observer energy after the PC (J).
+    """
+
+    def __init__(
+        self,
+        controller,
+        device: DeltaDevice | None = None,
+        wall: Wall | None = None,
+        hand: HandImpedance | None = None,
+        actuators: Actuators | None = None,
+        port: str = "joint",
+        substeps: int = DEFAULT_SUBSTEPS,
+        integrator: str = DEFAULT_INTEGRATOR,
+        sensing: DeviceOptions | str | dict | None = None,
+        tick: str = "auto",
+    ) -> None:
+        if port not in PORTS:
+            raise ValueError(f"port must be one of {PORTS}, got {port!r}")
+        if not (
+            isinstance(substeps, (int, np.integer))
+            and not isinstance(substeps, bool)
+            and 1 <= substeps <= 1000
+        ):
+            raise ValueError(f"substeps must be a whole number in [1, 1000], got {substeps!r}")
+        if integrator not in INTEGRATORS:
+            raise ValueError(f"unknown integrator {integrator!r}; known: {', '.join(INTEGRATORS)}")
+        if tick not in TICKS:
+            raise ValueError(f"tick must be one of {TICKS}, got {tick!r}")
+        if tick == "compiled":
+            from haptic_gym.loop import kernel
+
+            if not kernel.AVAILABLE:
+                raise ValueError(
+                    "tick='compiled' needs numba: pip install 'haptic-gym[fast]'"
+                )
+        self.options = device_options(sensing)
+        self.device = device if device is not None else DeltaDevice()
+        self.wall = wall if wall is not None else Wall()
+        self.hand = hand if hand is not None else HandImpedance()
+        self.actuators = actuators if actuators is not None else Actuators()
+        self.port = port
+        self.substeps = int(substeps)
+        self.integrator = integrator
+        self.tick_mode = tick
+        self.ts = TS
+        self.pc = controller
+        self.trace_buffer = TraceBuffer()
+        self._compiled = None  # haptic_gym.loop.kernel.CompiledTick, built on first use
+        self.configure()
+        self.reset()
+
+    # ------------------------------------------------------------------ configuration
+    def configure(self) -> None:
+        """Push the wall, hand, limits, integrator and friction into MuJoCo (after edits)."""
+        dev = self.device
+        dev.set_timestep(self.ts / self.substeps)
+        dev.set_integrator(self.integrator)
+        o = self.options
+        dev.set_joint_friction(o.coulomb_friction, o.viscous_friction)
+        dev.set_torque_range(self.actuators.limits)
+        dev.set_wall_height(self.wall.height)
+        dev.set_hand(self.hand)
+        self._compiled = None
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_compiled"] = None  # holds raw MuJoCo addresses; rebuilt after unpickling
+        return state
+
+    def set_controller(self, controller) -> None:
+        """Swap the PC (takes effect at the next tick; call :meth:`reset` for a clean start)."""
+        self.pc = controller
+
+    @property
+    def physics(self) -> dict[str, object]:
+        """The physics and sensing settings a result depends on (for results files)."""
+        return {
+            "integrator": self.integrator,
+            "substeps": self.substeps,
+            "timestep_s": self.ts / self.substeps,
+            "sensing": self.options.name,
+            "sensing_options": self.options.to_dict(),
+        }
+
+    # ------------------------------------------------------------------ state
+    def reset(
+        self,
+        position: tuple[float, float, float] | None = None,
+        target: tuple[float, float, float] | None = None,
+    ) -> None:
+        """Start an episode: device at rest at ``position`` (m), hand target at ``target`` (m).
+
+        Both default to the device's home position; the target defaults to ``position``.
+        The PC is reset (observer energy 0 J), the trace emptied.
+        """
+        dev = self.device
+        p = tuple(dev.home) if position is None else tuple(float(v) for v in position)
+        tgt = p if target is None else tuple(float(v) for v in target)
+        dev.assemble(p)
+        self.pc.reset()
+        q = tuple(float(dev.data.qpos[a]) for a in dev.qadr_base)
+        qe = self._quantize(q)
+        self._q_true = q
+        self._q_enc = qe
+        self._vel = (0.0, 0.0, 0.0)
+        self._tau_held = (0.0, 0.0, 0.0)
+        o = self.options
+        # least-squares window: the last ``velocity_window`` encoder samples (a device at rest)
+        nw = o.velocity_window if o.velocity == "lsq" else 0
+        self._hist = [list(qe) for _ in range(nw)]
+        self._hist_i = 0
+        # computation delay: commands waiting for the amplifier, oldest first (ring)
+        self._pending = [[0.0, 0.0, 0.0] for _ in range(o.delay_ticks)]
+        self._pending_i = 0
+        self._tau_amp = (0.0, 0.0, 0.0)  # amplifier output at the end of the last tick (N·m)
+        r = fk_jac(qe[0], qe[1], qe[2], dev.kin.consts)
+        self._x_prev = (r[0], r[1], r[2])
+        self._f_held_cart = (0.0, 0.0, 0.0)
+        self.tick = 0
+        self.energy_true = 0.0
+        self.diverged = False
+        self.diverged_reason = ""
+        self._warn0 = int(np.sum(dev.data.warning.number))
+        self.last_tau_cmd = (0.0, 0.0, 0.0)
+        self.last_alpha = 0.0
+        self.last_alpha_o = 0.0
+        self.last_energy_after = 0.0
+        self.last_x = self._x_prev
+        self.last_penetration = self.wall.height - r[2]
+        self.last_stats = RunStats(0, 0, 0, 0.0, 0, 0.0, 0, -math.inf)
+        self.target = tgt
+        self.set_target_velocity((0.0, 0.0, 0.0))
+        dev.set_hand_target(tgt)
+        self.trace_buffer.clear()
+
+    def _quantize(self, q: tuple[float, float, float]) -> tuple[float, float, float]:
+        res = self.options.quantum
+        if res is None:
+            return q
+        return tuple(round(a / res) * res for a in q)  # type: ignore[return-value]
+
+    @property
+    def encoder_angles(self) -> tuple[float, float, float]:
+        """The actuated joint angles as the encoders last read them (rad)."""
+        return self._q_enc
+
+    @property
+    def velocity_estimate(self) -> tuple[float, float, float]:
+        """The loop's last joint-velocity estimate (rad/s)."""
+        return self._vel
+
+    @property
+    def tau_held(self) -> tuple[float, float, float]:
+        """The joint torques applied over the last tick (N·m)."""
+        return self._tau_held
+
+    def set_target_velocity(self, v: tuple[float, float, float]) -> None:
+        """Hand-target velocity (m/s) held until the next call; moves the target every tick."""
+        vx, vy, vz = (float(a) for a in v)
+        self.target_velocity = (vx, vy, vz)
+        self.device.set_hand_target_velocity(self.target_velocity, self.hand.damping)
+
+    def set_target(self, target: tuple[float, float, float]) -> None:
+        """Jump the hand target to ``target`` (m)."""
+        self.target = tuple(float(a) for a in target)
+        self.device.set_hand_target(self.target)
+
+    # ------------------------------------------------------------------ trace
+    def enable_trace(self, capacity: int) -> None:
+        """Record every tick into a preallocated buffer of at least ``capacity`` ticks (from now
+        on). A buffer that is already large enough is reused, not reallocated."""
+        self.trace_buffer.enable(capacity)
+
+    def disable_trace(self) -> None:
+        """Stop recording and free the buffer."""
+        self.trace_buffer.disable()
+
+    @property
+    def tracing(self) -> bool:
+        """Whether ticks are being recorded."""
+        return self.trace_buffer.buf is not None
+
+    @property
+    def trace_overflow(self) -> bool:
+        """A tick ran with the trace buffer full (its row was dropped)."""
+        return self.trace_buffer.overflow
+
+    @property
+    def trace(self) -> dict[str, np.ndarray]:
+        """The recorded ticks as a dict of arrays (copies), keyed by :data:`TRACE_FIELDS` names.
+
+        Width-1 fields have shape ``(n,)``, width-3 fields ``(n, 3)``; ``contact`` is bool.
+        Extra keys: ``ts`` (s), ``port`` (str), ``controller`` (str), ``wall_height`` (m),
+        ``wall_stiffness`` (N/m), ``wall_damping`` (N·s/m, signed as applied), ``physics``.
+        """
+        out: dict = self.trace_buffer.columns()
+        out["ts"] = self.ts
+        out["port"] = self.port
+        out["controller"] = getattr(self.pc, "name", type(self.pc).__name__)
+        out["wall_height"] = self.wall.height
+        out["wall_stiffness"] = self.wall.stiffness
+        out["wall_damping"] = self.wall.signed_damping
+        out["physics"] = self.physics
+        return out
+
+    # ------------------------------------------------------------------ the tick
+    @property
+    def tick_kind(self) -> str:
+        """``"compiled"`` or ``"python"``: the tick the next :meth:`run` uses."""
+        if self.tick_mode == "python":
+            return "python"
+        from haptic_gym.loop import kernel
+
+        if kernel.AVAILABLE and kernel.supports(self.pc):
+            return "compiled"
+        if self.tick_mode == "compiled":
+            raise ValueError(
+                f"the PC {getattr(self.pc, 'name', type(self.pc).__name__)!r} has no compiled "
+                "kernel (a plug-in or a subclass); use tick='auto' or 'python'"
+            )
+        return "python"
+
+    def run(self, n: int) -> RunStats:
+        """Run ``n`` ticks (stops early on divergence) and return what they did."""
+        if self.diverged or n <= 0:
+            self.last_stats = RunStats(0, 0, 0, 0.0, 0, 0.0, 0, -math.inf)
+            return self.last_stats
+        if self.tick_kind == "compiled":
+            from haptic_gym.loop.kernel import CompiledTick
+
+            if self._compiled is None:
+                self._compiled = CompiledTick(self)
+            stats, diverged = self._compiled.run(n)
+        else:
+            from haptic_gym.loop.tick import run_python
+
+            stats, diverged = run_python(self, n)
+        self.device.data.mocap_pos[self.device.mocap_target] = self.target
+        if not diverged:
+            data = self.device.data
+            warn = int(np.sum(data.warning.number))
+            if warn > self._warn0:
+                diverged = "MuJoCo warning: " + ", ".join(
+                    mujoco.mjtWarning(i).name
+                    for i in range(int(mujoco.mjtWarning.mjNWARNING))
+                    if data.warning[i].number > 0
+                )
+        if diverged:
+            self.diverged = True
+            self.diverged_reason = diverged
+        self.last_stats = stats
+        return stats
+
+    # ------------------------------------------------------------------ observation helpers
+    def device_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Handle position (m) and velocity (m/s) from encoders + FK, rendered force (N).
+
+        The velocity is ``J·q̇`` with the loop's velocity estimate; the rendered force is
+        ``J⁻ᵀ τ_applied`` with the torques held over the last tick. Computed on demand (at the
+        operator rate), not in the tick.
+        """
+        q = self._q_enc
+        r = fk_jac(q[0], q[1], q[2], self.device.kin.consts)
+        if not math.isfinite(r[0]):
+            nan3 = np.full(3, np.nan)
+            return nan3, nan3.copy(), nan3.copy()
+        a = r[3:12]
+        b = r[12:15]
+        inv = inv3(*a)
+        w = self._vel
+        xdot = [sum(inv[3 * i + j] * b[j] * w[j] for j in range(3)) for i in range(3)]
+        h = self._tau_held
+        u = [h[i] / b[i] for i in range(3)]
+        f = [sum(a[3 * i + j] * u[i] for i in range(3)) for j in range(3)]
+        return np.array(r[:3]), np.array(xdot), np.array(f)
