@@ -1,0 +1,375 @@
+"""The compiled PC kernels compute what the Python controllers compute.
+
+Every built-in PC's kernel is held to its Python ``dissipate`` on thousands of random and
+edge-case ticks, and ``pc_step`` to the Python ``step`` over whole sequences (both observer
+forms, with and without ``dx``/``f_held``), to 1e-12 relative with a 1e-15 absolute floor.
+Without numba the kernels run as plain Python and the same checks still hold; the tests that
+are about the compiled code itself skip.
+"""
+
+import copy
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from pc_strategies import ticks
+
+from haptic_gym.passivity import (
+    BUILTIN,
+    PassivityController,
+    PrioritizedBox,
+    make_controller,
+)
+from haptic_gym.passivity import kernels as K
+
+needs_numba = pytest.mark.skipif(
+    not K.AVAILABLE,
+    reason="numba is not installed (pip install haptic-gym[fast]): no compiled kernels to test",
+)
+
+REL = 1e-12
+ABS = 1e-15
+EMPTY = np.empty(0)
+
+# Constructions that exercise every parameter a kernel takes (ts, mass/cap, observer form).
+CONFIGS = [
+    {},
+    {"ts": 1e-3},
+    {"observer": "power"},
+]
+EXTRA = {
+    "tdpa-sample-time": [{"mass": 0.5, "ts": 1e-3}, {"mass": 1e-6}],
+    "prioritized-box-sampled": [{"mass": 0.5, "ts": 1e-3}, {"mass": 1e-6}],
+}
+
+
+def _controllers():
+    for name in BUILTIN:
+        for kw in CONFIGS + EXTRA.get(name, []):
+            yield pytest.param(name, kw, id=f"{name}-{'-'.join(f'{k}={v}' for k, v in kw.items())}")
+
+
+def _assert_matches(out, res, f_ref, f_max, what, cond=(0.0, 0.0)):
+    """``out`` (kernel) equals the Dissipation ``res`` (Python) to REL relative, ABS floor.
+
+    ``cond``: the scales (N, J) the command and the dissipation are known to when the problem
+    sets them rather than the values themselves; see :func:`_qp_conditioning`.
+    """
+    c = res.f_cmd
+    scale_c = max(np.max(np.abs(c)), np.max(np.abs(f_ref)), np.max(np.abs(f_max)), cond[0])
+    ref = [*c, res.energy, res.dissipated, res.alpha, res.alpha_o]
+    scales = [scale_c] * 3 + [
+        abs(res.energy),
+        max(abs(res.dissipated), abs(res.energy), cond[1]),
+        abs(res.alpha),
+        abs(res.alpha_o),
+    ]
+    names = ["f_cmd[0]", "f_cmd[1]", "f_cmd[2]", "energy", "dissipated", "alpha", "alpha_o"]
+    for k, p, s, n in zip(out[:7], ref, scales, names, strict=True):
+        assert abs(k - p) <= REL * s + ABS, f"{what}: {n} kernel {k!r} != python {p!r}"
+
+
+def _qp_conditioning(name, ts, f_ref, v, res):
+    """The scales ``qp``'s answer is determined to (the closed forms are the same arithmetic in
+    both and need none: they come out bit-equal).
+
+    ``qp`` forms its dissipation as ``Ts (f·v - v·c)``, known to rounding of
+    ``D = Ts |v| (|f| + |c|)`` only, and numpy's 3-element dot rounds differently from a plain
+    sum (it is a BLAS FMA chain on this machine). The command's free axis ``i`` is then
+    fixed by that dissipation divided by ``Ts |v_i|``: a rounding in ``D`` moves it by up to
+    ``D / (Ts min |v_i|)``.
+    """
+    if name != "qp":
+        return 0.0, 0.0
+    nz = np.abs(v[v != 0.0])
+    d = ts * np.linalg.norm(v) * (np.linalg.norm(f_ref) + np.linalg.norm(res.f_cmd))
+    return (d / (ts * nz.min()) if nz.size else 0.0), d
+
+
+def _edge_tick(rng):
+    """One tick (f_ref, v, energy, f_max) drawn to hit the branches' edges often."""
+    m = rng.choice(
+        [
+            rng.uniform(0.1, 100.0, 3),
+            np.full(3, rng.uniform(0.1, 100.0)),
+            10.0 ** rng.uniform(-6, 6, 3),
+        ]
+    )
+    u = rng.uniform(-1.0, 1.0, 3)
+    kind = rng.integers(8)
+    if kind == 0:
+        f = np.zeros(3)
+    elif kind == 1:  # at the box on some axes
+        f = np.where(rng.random(3) < 0.6, np.sign(u) * m, u * m)
+    elif kind == 2:
+        f = u * 1e-16
+    elif kind == 3:  # outside the box
+        f = 3.0 * u * m
+    elif kind == 4:  # one axis only
+        f = np.zeros(3)
+        f[rng.integers(3)] = u[0] * m[0]
+    else:
+        f = u * m
+    kind = rng.integers(9)
+    w = rng.uniform(-10.0, 10.0, 3)
+    fn = f / np.linalg.norm(f) if f @ f > 0 else np.array([1.0, 0.0, 0.0])
+    if kind == 0:
+        v = np.zeros(3)
+    elif kind == 1:
+        v = np.where(rng.random(3) < 0.5, 0.0, w)
+    elif kind == 2:
+        v = w * 10.0 ** rng.uniform(-16, -13)
+    elif kind == 3:  # along f_ref, either way
+        v = rng.uniform(-10.0, 10.0) * fn
+    elif kind == 4:  # orthogonal to f_ref
+        v = w - (w @ fn) * fn
+    elif kind == 5:
+        v = w * 1e3
+    else:
+        v = w
+    kind = rng.integers(6)
+    if kind == 0:
+        e = 0.0
+    elif kind == 1:
+        e = 10.0 ** rng.uniform(-12, 0)
+    elif kind == 2:
+        e = -1e-300
+    else:
+        e = -(10.0 ** rng.uniform(-12, 1))
+    return f, v, e, m
+
+
+@pytest.mark.parametrize(("name", "kw"), list(_controllers()))
+def test_dissipate_kernel_matches_python_on_edge_ticks(name, kw):
+    pc = make_controller(name, **kw)
+    pc_id, params, _ = K.kernel_spec(pc)
+    rng = np.random.default_rng(abs(hash((name, tuple(kw.items())))) % 2**32)
+    out = np.full(K.OUT_SIZE, np.nan)
+    for i in range(3000 if name != "qp" else 1500):
+        f, v, e, m = _edge_tick(rng)
+        res = pc.dissipate(f, v, e, m)
+        assert K.pc_dissipate(pc_id, params, f, v, e, m, out) == K.OK
+        what = f"{name} {kw} tick {i}: f={f!r} v={v!r} e={e!r} m={m!r}"
+        _assert_matches(out, res, f, m, what, _qp_conditioning(name, pc.ts, f, v, res))
+
+
+@pytest.mark.parametrize("name", BUILTIN)
+@given(tick=st.one_of(ticks(n=3), ticks(n=3, feasible=False)))
+def test_dissipate_kernel_matches_python_property(name, tick):
+    f, v, e, m = tick
+    pc = make_controller(name)
+    pc_id, params, _ = K.kernel_spec(pc)
+    out = np.full(K.OUT_SIZE, np.nan)
+    assert K.pc_dissipate(pc_id, params, f, v, e, m, out) == K.OK
+    res = pc.dissipate(f, v, e, m)
+    _assert_matches(out, res, f, m, name, _qp_conditioning(name, pc.ts, f, v, res))
+
+
+def _sequence(rng, n):
+    """A contact-like sequence of (f_ref, v, f_max, dx, f_held): smooth, with sign changes."""
+    m = rng.uniform(0.5, 5.0, 3)
+    t = np.arange(n)
+    ph = rng.uniform(0, 2 * np.pi, (2, 3))
+    fr = rng.uniform(0.002, 0.02, (2, 3))
+    v = 0.2 * np.sin(fr[1] * t[:, None] + ph[1]) + 0.02 * rng.standard_normal((n, 3))
+    # mostly along v (the port delivers energy: demand), leaving the box now and then
+    f_ref = m * (0.4 * np.sin(fr[0] * t[:, None] + ph[0]) + 4.0 * v)
+    v[rng.random(n) < 0.05] = 0.0
+    f_ref[rng.random(n) < 0.05] = 0.0
+    dx = v * 2e-4 * (1.0 + 0.1 * rng.standard_normal((n, 3)))
+    f_held = f_ref * rng.uniform(0.8, 1.0, (n, 1))
+    return f_ref, v, m, dx, f_held
+
+
+@pytest.mark.parametrize("use_dx", [False, True], ids=["no-dx", "dx"])
+@pytest.mark.parametrize("use_held", [False, True], ids=["held-last", "held-given"])
+@pytest.mark.parametrize("observer", ["displacement", "power"])
+@pytest.mark.parametrize("name", BUILTIN)
+def test_step_sequences_match_python(name, observer, use_held, use_dx):
+    rng = np.random.default_rng(7 + 3 * BUILTIN.index(name) + 2 * use_held + use_dx)
+    pc = make_controller(name, observer=observer)
+    pc.reset(-1e-3)  # start in demand, so the PC acts from the first tick
+    pc_id, params, state = K.kernel_spec(pc)
+    out = np.full(K.OUT_SIZE, np.nan)
+    n = 1000
+    f_ref, v, m, dx, f_held = _sequence(rng, n)
+    acted = 0
+    for k in range(n):
+        d = dx[k] if use_dx else None
+        h = f_held[k] if use_held else None
+        res = pc.step(f_ref[k], v[k], m, d, h)
+        st_ = K.pc_step(
+            pc_id,
+            params,
+            state,
+            f_ref[k],
+            v[k],
+            m,
+            EMPTY if d is None else d,
+            EMPTY if h is None else h,
+            out,
+        )
+        assert st_ == K.OK
+        what = f"{name}/{observer} tick {k}"
+        _assert_matches(
+            out, res, f_ref[k], m, what, _qp_conditioning(name, pc.ts, f_ref[k], v[k], res)
+        )
+        e = pc.energy
+        assert abs(state[0] - e) <= REL * max(abs(e), abs(res.energy)) + ABS, what
+        np.testing.assert_allclose(state[1:4], res.f_cmd, rtol=REL, atol=1e-12 * np.max(m))
+        acted += res.dissipated > 0.0
+    if name != "none":
+        assert acted > 10, f"{name}/{observer}: the sequence never made the PC act"
+
+
+@pytest.mark.parametrize("observer", ["displacement", "power"])
+@pytest.mark.parametrize("name", BUILTIN)
+def test_kernel_spec_and_write_back_hand_over_mid_episode(name, observer):
+    """Python ticks, then compiled ticks from kernel_spec's state, then Python again after
+    write_back: the same as Python all along."""
+    rng = np.random.default_rng(11 + BUILTIN.index(name))
+    f_ref, v, m, _, _ = _sequence(rng, 300)
+    ref = make_controller(name, observer=observer)
+    pc = make_controller(name, observer=observer)
+    for p in (ref, pc):
+        p.reset(-5e-4)
+    out = np.zeros(K.OUT_SIZE)
+    for k in range(300):
+        r = ref.step(f_ref[k], v[k], m)
+        if k < 100 or k >= 200:
+            pc.step(f_ref[k], v[k], m)
+            continue
+        if k == 100:
+            pc_id, params, state = K.kernel_spec(pc)
+        assert K.pc_step(pc_id, params, state, f_ref[k], v[k], m, EMPTY, EMPTY, out) == K.OK
+        if k == 199:
+            K.write_back(pc, state, out)
+            _assert_matches(out, pc._res, f_ref[k], m, "write_back's Dissipation")
+            _assert_matches(out, r, f_ref[k], m, f"{name} at hand-back")
+    assert abs(pc.energy - ref.energy) <= REL * abs(ref.energy) + ABS
+    np.testing.assert_allclose(pc._res.f_cmd, ref._res.f_cmd, rtol=1e-10, atol=1e-13)
+
+
+def test_observer_work_kernels_match_energy_observer():
+    rng = np.random.default_rng(3)
+    for form in ("power", "displacement"):
+        pc = make_controller("none", observer=form, ts=5e-4)
+        for _ in range(500):
+            f, v, dx, h = rng.standard_normal((4, 3)) * 10.0 ** rng.uniform(-3, 3, (4, 1))
+            if form == "power":
+                pairs = [(K.work_power(5e-4, f, v), pc.observer.work(f, v))]
+            else:
+                pairs = [
+                    (K.work_displacement(5e-4, v, dx, h), pc.observer.work(f, v, dx, h)),
+                    (K.work_displacement(5e-4, v, EMPTY, h), pc.observer.work(f, v, None, h)),
+                ]
+            scale = np.max(np.abs(np.r_[f, v, dx, h])) ** 2
+            for k, p in pairs:
+                assert abs(k - p) <= 1e-14 * scale + ABS
+
+
+def test_kernel_spec_maps_every_builtin_and_its_parameters():
+    assert sorted(K.PC_IDS) == sorted(BUILTIN)
+    assert sorted(K.PC_IDS.values()) == list(range(len(BUILTIN)))
+    for name in BUILTIN:
+        pc = make_controller(name, ts=1e-3, observer="power")
+        pc_id, params, state = K.kernel_spec(pc)
+        assert pc_id == K.PC_IDS[name]
+        assert params.shape == (K.PARAMS_SIZE,) and state.shape == (K.STATE_SIZE,)
+        assert params[0] == 1e-3 and params[1] == 1.0
+    pbs = make_controller("prioritized-box-sampled", mass=0.3, ts=1e-3)
+    assert K.kernel_spec(pbs)[1][2] == pytest.approx(2 * 0.3 / 1e-3, rel=1e-15)
+    assert K.kernel_spec(make_controller("prioritized-box"))[1][2] == np.inf
+    assert K.kernel_spec(make_controller("prioritized"))[1][1] == 0.0
+
+
+def test_kernel_spec_refuses_plug_ins_and_subclasses():
+    class Stiffer(PrioritizedBox):  # a plug-in built on a built-in: may change the arithmetic
+        name = "stiffer"
+
+        def _k3(self, *args):
+            c0, c1, c2, d, a, ao = super()._k3(*args)
+            return 0.5 * c0, 0.5 * c1, 0.5 * c2, d, a, ao
+
+    class Own(PassivityController):
+        name = "own"
+
+        def _kn(self, f, v, e, m):
+            return f.copy(), 0.0, 0.0, 0.0
+
+    assert K.kernel_spec(Stiffer()) is None
+    assert K.kernel_spec(Own()) is None
+    assert K.kernel_spec(object()) is None
+    pc = make_controller("tdpa")
+    pc.ts = 1e-3  # the PC's and the observer's sample times disagree: not the kernel's model
+    assert K.kernel_spec(pc) is None
+
+
+def test_kernel_spec_takes_a_copy_of_the_state():
+    pc = make_controller("prioritized-box")
+    pc.reset(-2e-3)
+    pc.step(np.array([1.0, 0.5, 0.0]), np.array([0.1, 0.0, 0.0]), np.full(3, 5.0))
+    _, _, state = K.kernel_spec(pc)
+    assert state[0] == pc.energy
+    np.testing.assert_array_equal(state[1:4], pc._res.f_cmd)
+    state[0] = 123.0
+    assert pc.energy != 123.0
+
+
+@pytest.mark.parametrize(
+    ("f", "v", "m"),
+    [
+        ([np.nan, 0.0, 0.0], [0.0, 0.0, 0.0], [1.0, 1.0, 1.0]),
+        ([0.0, 0.0, 0.0], [0.0, np.inf, 0.0], [1.0, 1.0, 1.0]),
+        ([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [1.0, 0.0, 1.0]),
+        ([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [1.0, np.inf, 1.0]),
+        ([0.0, 0.0], [0.0, 0.0], [1.0, 1.0]),  # not 3-DoF: the Python PC's general path
+    ],
+)
+def test_bad_input_is_reported_and_leaves_the_state_alone(f, v, m):
+    f, v, m = (np.array(x, dtype=float) for x in (f, v, m))
+    pc = make_controller("prioritized-box")
+    if f.shape == (3,):
+        with pytest.raises(ValueError):
+            copy.deepcopy(pc).step(f, v, m)
+    pc_id, params, state = K.kernel_spec(pc)
+    before = state.copy()
+    out = np.zeros(K.OUT_SIZE)
+    assert K.pc_step(pc_id, params, state, f, v, m, EMPTY, EMPTY, out) == K.BAD_INPUT
+    assert K.pc_dissipate(pc_id, params, f, v, -1.0, m, out) == K.BAD_INPUT
+    np.testing.assert_array_equal(state, before)
+    np.testing.assert_array_equal(out, 0.0)
+
+
+@needs_numba
+def test_pc_step_runs_inside_a_compiled_loop():
+    """The tick kernel's use: pc_step called from njit code, no Python between ticks."""
+    import numba
+
+    @numba.njit
+    def run(pc_id, params, state, f_ref, v, m, outs):
+        empty = np.empty(0)
+        for k in range(f_ref.shape[0]):
+            if K.pc_step(pc_id, params, state, f_ref[k], v[k], m, empty, empty, outs[k]) != 0:
+                return k
+        return -1
+
+    rng = np.random.default_rng(5)
+    f_ref, v, m, _, _ = _sequence(rng, 1000)
+    for name in ("prioritized-box", "qp"):
+        pc = make_controller(name)
+        pc.reset(-1e-3)
+        pc_id, params, state = K.kernel_spec(pc)
+        outs = np.zeros((1000, K.OUT_SIZE))
+        assert run(pc_id, params, state, f_ref, v, m, outs) == -1
+        for k in range(1000):
+            _assert_matches(outs[k], pc.step(f_ref[k], v[k], m), f_ref[k], m, f"{name} {k}")
+
+
+@needs_numba
+def test_kernels_are_compiled_with_an_on_disk_cache():
+    from numba.core.caching import FunctionCache
+
+    for fn in (K.pc_step, K.pc_dissipate, K.work_power, K.work_displacement):
+        assert isinstance(fn._cache, FunctionCache), f"{fn.__name__} is not cache=True"
