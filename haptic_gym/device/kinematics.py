@@ -97,7 +97,7 @@ def fk_jac(q0: float, q1: float, q2: float, g: tuple) -> tuple:
     disc = qb * qb - 4.0 * qa * qc
     if disc < 0.0:
         nan = math.nan
-        return (nan,) * 15
+        return (nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan, nan)
     z = (-qb - math.sqrt(disc)) / (2.0 * qa)
     x = kx * z + mx
     y = ky * z + my

@@ -116,3 +116,685 @@ else:  # pragma: no cover - the loop does not call the kernel without numba
 
     def _njit(f):
         return f
+
+
+def supports(pc: object) -> bool:
+    """Whether ``pc`` has a kernel form (one of the built-in classes, unmodified)."""
+    return _pck.kernel_spec(pc) is not None
+
+
+def _tick_loop(
+    n,
+    step,
+    m_addr,
+    d_addr,
+    qpos,
+    ctrl,
+    spring,
+    idx,
+    cfg,
+    lsq_c,
+    st,
+    hist,
+    pend,
+    pc_id,
+    pc_params,
+    pc_state,
+    buf,
+    acc,
+    fref,
+    vv,
+    fmax,
+    dxa,
+    fheld,
+    pc_out,
+):
+    """``n`` ticks; mirrors :func:`haptic_gym.loop.tick.run_python` line for line."""
+    ia = idx[0]
+    ib = idx[1]
+    ic = idx[2]
+    sx = idx[3]
+    sy = idx[4]
+    sz = idx[5]
+    consts = (
+        cfg[0],
+        cfg[1],
+        cfg[2],
+        cfg[3],
+        cfg[4],
+        cfg[5],
+        cfg[6],
+        cfg[7],
+        cfg[8],
+    )
+    zw = cfg[C_ZW]
+    kw = cfg[C_KW]
+    bw = cfg[C_BW]
+    unilateral = cfg[C_UNI] != 0.0
+    lim0 = cfg[C_LIM]
+    lim1 = cfg[C_LIM + 1]
+    lim2 = cfg[C_LIM + 2]
+    lt0 = cfg[C_LT]
+    lt1 = cfg[C_LT + 1]
+    lt2 = cfg[C_LT + 2]
+    il0 = cfg[C_IL]
+    il1 = cfg[C_IL + 1]
+    il2 = cfg[C_IL + 2]
+    pull_tol = cfg[C_PULL]
+    cart = cfg[C_CART] != 0.0
+    res_q = cfg[C_RES]
+    quant = res_q != 0.0
+    filt = cfg[C_FILT] != 0.0
+    lp = cfg[C_LP]
+    lsq = cfg[C_LSQ] != 0.0
+    amp = cfg[C_AMP] != 0.0
+    amp_a = cfg[C_AMP_A]
+    amp_g = cfg[C_AMP_G]
+    ts = cfg[C_TS]
+    inv_ts = cfg[C_INV_TS]
+    nsub = int(cfg[C_NSUB])
+    tvx = cfg[C_TV]
+    tvy = cfg[C_TV + 1]
+    tvz = cfg[C_TV + 2]
+    moving = cfg[C_MOVING] != 0.0
+    hx = cfg[C_HOME]
+    hy = cfg[C_HOME + 1]
+    hz = cfg[C_HOME + 2]
+    nw = lsq_c.shape[0]
+    nd = pend.shape[0]
+    hi = int(st[S_HI])
+    pi_ = int(st[S_PI])
+    tcap = buf.shape[0]
+    tracing = tcap > 0
+    tn = int(st[S_TN])
+    overflow = acc[A_OVERFLOW] != 0.0
+    p0 = st[S_P]
+    p1 = st[S_P + 1]
+    p2 = st[S_P + 2]
+    o0 = st[S_O]
+    o1 = st[S_O + 1]
+    o2 = st[S_O + 2]
+    w0 = st[S_W]
+    w1 = st[S_W + 1]
+    w2 = st[S_W + 2]
+    h0 = st[S_H]
+    h1 = st[S_H + 1]
+    h2 = st[S_H + 2]
+    xp = st[S_XP]
+    yp = st[S_XP + 1]
+    zp = st[S_XP + 2]
+    fh0 = st[S_FH]
+    fh1 = st[S_FH + 1]
+    fh2 = st[S_FH + 2]
+    e_true = st[S_ETRUE]
+    tick = st[S_TICK]
+    tx = st[S_TGT]
+    ty = st[S_TGT + 1]
+    tz = st[S_TGT + 2]
+    y0 = st[S_Y]
+    y1 = st[S_Y + 1]
+    y2 = st[S_Y + 2]
+    k0 = st[S_K]
+    k1 = st[S_K + 1]
+    k2 = st[S_K + 2]
+    pen = st[S_PEN]
+    n_contact = 0
+    n_viol = 0
+    n_inv = 0
+    n_scaled = 0
+    excess = 0.0
+    dissipated = 0.0
+    max_pen = -math.inf
+    done = 0
+    diverged = 0
+    i00 = i01 = i02 = i10 = i11 = i12 = i20 = i21 = i22 = 0.0
+    j20 = j21 = j22 = 0.0
+    xd = yd = zd = 0.0
+    r0 = r1 = r2 = 0.0
+    u0 = u1 = u2 = 0.0
+    if not cart:
+        fmax[0] = lim0
+        fmax[1] = lim1
+        fmax[2] = lim2
+    for _ in range(n):
+        # 1. encoders + true energy of the last tick
+        t0 = qpos[ia]
+        t1 = qpos[ib]
+        t2 = qpos[ic]
+        chk = t0 + t1 + t2
+        if chk - chk != 0.0:
+            diverged = 1
+            break
+        e_true -= h0 * (t0 - p0) + h1 * (t1 - p1) + h2 * (t2 - p2)
+        p0 = t0
+        p1 = t1
+        p2 = t2
+        if quant:
+            # np.rint rounds half to even, as Python's round() in the Python tick does
+            t0 = np.rint(t0 / res_q) * res_q
+            t1 = np.rint(t1 / res_q) * res_q
+            t2 = np.rint(t2 / res_q) * res_q
+        # 2. velocity
+        d0 = t0 - o0
+        d1 = t1 - o1
+        d2 = t2 - o2
+        o0 = t0
+        o1 = t1
+        o2 = t2
+        if filt:
+            w0 = lp * w0 + (1.0 - lp) * d0 * inv_ts
+            w1 = lp * w1 + (1.0 - lp) * d1 * inv_ts
+            w2 = lp * w2 + (1.0 - lp) * d2 * inv_ts
+        elif lsq:
+            hist[hi, 0] = t0
+            hist[hi, 1] = t1
+            hist[hi, 2] = t2
+            w0 = 0.0
+            w1 = 0.0
+            w2 = 0.0
+            j = hi
+            for ci in range(nw):
+                c = lsq_c[ci]
+                w0 += c * hist[j, 0]
+                w1 += c * hist[j, 1]
+                w2 += c * hist[j, 2]
+                j = j - 1 if j else nw - 1
+            hi = hi + 1 if hi + 1 < nw else 0
+        else:
+            w0 = d0 * inv_ts
+            w1 = d1 * inv_ts
+            w2 = d2 * inv_ts
+        # 3. kinematics
+        r = _fk_jac(t0, t1, t2, consts)
+        x = r[0]
+        if x != x:
+            diverged = 2
+            break
+        y = r[1]
+        z = r[2]
+        a00 = r[3]
+        a01 = r[4]
+        a02 = r[5]
+        a10 = r[6]
+        a11 = r[7]
+        a12 = r[8]
+        a20 = r[9]
+        a21 = r[10]
+        a22 = r[11]
+        b0 = r[12]
+        b1 = r[13]
+        b2 = r[14]
+        pen = zw - z
+        contact = pen > 0.0
+        if cart or tracing or contact:
+            iv = _inv3(a00, a01, a02, a10, a11, a12, a20, a21, a22)
+            i00 = iv[0]
+            i01 = iv[1]
+            i02 = iv[2]
+            i10 = iv[3]
+            i11 = iv[4]
+            i12 = iv[5]
+            i20 = iv[6]
+            i21 = iv[7]
+            i22 = iv[8]
+            j20 = i20 * b0
+            j21 = i21 * b1
+            j22 = i22 * b2
+            zd = j20 * w0 + j21 * w1 + j22 * w2
+        # 4. wall
+        fz = 0.0
+        if contact:
+            n_contact += 1
+            if pen > max_pen:
+                max_pen = pen
+            fz = kw * pen - bw * zd
+            if unilateral and fz < 0.0:
+                fz = 0.0
+        # 5./6. port mapping and feasible reference
+        if fz != 0.0:
+            r0 = j20 * fz
+            r1 = j21 * fz
+            r2 = j22 * fz
+            s = 1.0
+            a = abs(r0) * il0
+            if a > 1.0:
+                s = 1.0 / a
+            a = abs(r1) * il1
+            if a * s > 1.0:
+                s = 1.0 / a
+            a = abs(r2) * il2
+            if a * s > 1.0:
+                s = 1.0 / a
+            if s < 1.0:
+                n_scaled += 1
+                r0 *= s
+                r1 *= s
+                r2 *= s
+        else:
+            r0 = 0.0
+            r1 = 0.0
+            r2 = 0.0
+            s = 1.0
+        if cart:
+            xd = (i00 * b0) * w0 + (i01 * b1) * w1 + (i02 * b2) * w2
+            yd = (i10 * b0) * w0 + (i11 * b1) * w1 + (i12 * b2) * w2
+            fref[0] = 0.0
+            fref[1] = 0.0
+            fref[2] = s * fz
+            vv[0] = xd
+            vv[1] = yd
+            vv[2] = zd
+            u0 = abs(lim0 / b0)
+            u1 = abs(lim1 / b1)
+            u2 = abs(lim2 / b2)
+            fmax[0] = abs(a00) * u0 + abs(a10) * u1 + abs(a20) * u2
+            fmax[1] = abs(a01) * u0 + abs(a11) * u1 + abs(a21) * u2
+            fmax[2] = abs(a02) * u0 + abs(a12) * u1 + abs(a22) * u2
+            dxa[0] = x - xp
+            dxa[1] = y - yp
+            dxa[2] = z - zp
+            fheld[0] = fh0
+            fheld[1] = fh1
+            fheld[2] = fh2
+        else:
+            fref[0] = r0
+            fref[1] = r1
+            fref[2] = r2
+            vv[0] = w0
+            vv[1] = w1
+            vv[2] = w2
+            dxa[0] = d0
+            dxa[1] = d1
+            dxa[2] = d2
+            fheld[0] = h0
+            fheld[1] = h1
+            fheld[2] = h2
+        xp = x
+        yp = y
+        zp = z
+        # 7. passivity controller
+        if _pc_step(pc_id, pc_params, pc_state, fref, vv, fmax, dxa, fheld, pc_out) != 0:
+            diverged = 3
+            break
+        c0 = pc_out[0]
+        c1 = pc_out[1]
+        c2 = pc_out[2]
+        dissipated += pc_out[4]
+        # 8. torque
+        if cart:
+            k0 = (i00 * c0 + i10 * c1 + i20 * c2) * b0
+            k1 = (i01 * c0 + i11 * c1 + i21 * c2) * b1
+            k2 = (i02 * c0 + i12 * c1 + i22 * c2) * b2
+        else:
+            k0 = c0
+            k1 = c1
+            k2 = c2
+        # 9. saturation, delay, amplifier
+        h0 = k0
+        h1 = k1
+        h2 = k2
+        over = False
+        if h0 > lim0:
+            excess += (h0 - lim0) * il0
+            over = over or h0 > lt0
+            h0 = lim0
+        elif h0 < -lim0:
+            excess += (-lim0 - h0) * il0
+            over = over or h0 < -lt0
+            h0 = -lim0
+        if h1 > lim1:
+            excess += (h1 - lim1) * il1
+            over = over or h1 > lt1
+            h1 = lim1
+        elif h1 < -lim1:
+            excess += (-lim1 - h1) * il1
+            over = over or h1 < -lt1
+            h1 = -lim1
+        if h2 > lim2:
+            excess += (h2 - lim2) * il2
+            over = over or h2 > lt2
+            h2 = lim2
+        elif h2 < -lim2:
+            excess += (-lim2 - h2) * il2
+            over = over or h2 < -lt2
+            h2 = -lim2
+        if over:
+            n_viol += 1
+        if nd:
+            u0 = pend[pi_, 0]
+            u1 = pend[pi_, 1]
+            u2 = pend[pi_, 2]
+            pend[pi_, 0] = h0
+            pend[pi_, 1] = h1
+            pend[pi_, 2] = h2
+            pi_ = pi_ + 1 if pi_ + 1 < nd else 0
+            h0 = u0
+            h1 = u1
+            h2 = u2
+        if amp:
+            u0 = h0
+            u1 = h1
+            u2 = h2
+            h0 = u0 + (y0 - u0) * amp_g
+            h1 = u1 + (y1 - u1) * amp_g
+            h2 = u2 + (y2 - u2) * amp_g
+            y0 = u0 + (y0 - u0) * amp_a
+            y1 = u1 + (y1 - u1) * amp_a
+            y2 = u2 + (y2 - u2) * amp_a
+        if contact and (a02 * k0 / b0 + a12 * k1 / b1 + a22 * k2 / b2) < pull_tol:
+            n_inv += 1
+        if cart:
+            u0 = h0 / b0
+            u1 = h1 / b1
+            u2 = h2 / b2
+            fh0 = a00 * u0 + a10 * u1 + a20 * u2
+            fh1 = a01 * u0 + a11 * u1 + a21 * u2
+            fh2 = a02 * u0 + a12 * u1 + a22 * u2
+        # trace
+        if tracing:
+            if tn < tcap:
+                if not cart:
+                    xd = (i00 * b0) * w0 + (i01 * b1) * w1 + (i02 * b2) * w2
+                    yd = (i10 * b0) * w0 + (i11 * b1) * w1 + (i12 * b2) * w2
+                    u0 = h0 / b0
+                    u1 = h1 / b1
+                    u2 = h2 / b2
+                v0 = k0 / b0
+                v1 = k1 / b1
+                v2 = k2 / b2
+                e_obs = pc_out[3]
+                ds = pc_out[4]
+                row = buf[tn]
+                row[0] = tick * ts
+                row[1] = t0
+                row[2] = t1
+                row[3] = t2
+                row[4] = w0
+                row[5] = w1
+                row[6] = w2
+                row[7] = x
+                row[8] = y
+                row[9] = z
+                row[10] = xd
+                row[11] = yd
+                row[12] = zd
+                row[13] = pen
+                row[14] = 1.0 if contact else 0.0
+                row[15] = 0.0
+                row[16] = 0.0
+                row[17] = fz
+                row[18] = s
+                row[19] = fref[0]
+                row[20] = fref[1]
+                row[21] = fref[2]
+                row[22] = vv[0]
+                row[23] = vv[1]
+                row[24] = vv[2]
+                row[25] = fmax[0]
+                row[26] = fmax[1]
+                row[27] = fmax[2]
+                row[28] = c0
+                row[29] = c1
+                row[30] = c2
+                row[31] = r0 if not cart else s * fz * j20
+                row[32] = r1 if not cart else s * fz * j21
+                row[33] = r2 if not cart else s * fz * j22
+                row[34] = k0
+                row[35] = k1
+                row[36] = k2
+                row[37] = h0
+                row[38] = h1
+                row[39] = h2
+                row[40] = lim0
+                row[41] = lim1
+                row[42] = lim2
+                row[43] = a00 * u0 + a10 * u1 + a20 * u2
+                row[44] = a01 * u0 + a11 * u1 + a21 * u2
+                row[45] = a02 * u0 + a12 * u1 + a22 * u2
+                row[46] = a00 * v0 + a10 * v1 + a20 * v2
+                row[47] = a01 * v0 + a11 * v1 + a21 * v2
+                row[48] = a02 * v0 + a12 * v1 + a22 * v2
+                row[49] = e_obs
+                row[50] = e_obs + ds
+                row[51] = ds
+                row[52] = pc_out[5]
+                row[53] = pc_out[6]
+                row[54] = e_true
+                row[55] = tx
+                row[56] = ty
+                row[57] = tz
+                tn += 1
+            else:
+                overflow = True
+        # 10. zero-order hold + physics
+        ctrl[0] = h0
+        ctrl[1] = h1
+        ctrl[2] = h2
+        if moving:
+            tx += tvx * ts
+            ty += tvy * ts
+            tz += tvz * ts
+            spring[sx] = tx - hx
+            spring[sy] = ty - hy
+            spring[sz] = tz - hz
+        for _s in range(nsub):
+            step(m_addr, d_addr)
+        tick += 1.0
+        done += 1
+    st[S_P] = p0
+    st[S_P + 1] = p1
+    st[S_P + 2] = p2
+    st[S_O] = o0
+    st[S_O + 1] = o1
+    st[S_O + 2] = o2
+    st[S_W] = w0
+    st[S_W + 1] = w1
+    st[S_W + 2] = w2
+    st[S_H] = h0
+    st[S_H + 1] = h1
+    st[S_H + 2] = h2
+    st[S_XP] = xp
+    st[S_XP + 1] = yp
+    st[S_XP + 2] = zp
+    st[S_FH] = fh0
+    st[S_FH + 1] = fh1
+    st[S_FH + 2] = fh2
+    st[S_ETRUE] = e_true
+    st[S_TICK] = tick
+    st[S_TGT] = tx
+    st[S_TGT + 1] = ty
+    st[S_TGT + 2] = tz
+    st[S_Y] = y0
+    st[S_Y + 1] = y1
+    st[S_Y + 2] = y2
+    st[S_HI] = hi
+    st[S_PI] = pi_
+    st[S_K] = k0
+    st[S_K + 1] = k1
+    st[S_K + 2] = k2
+    st[S_PEN] = pen
+    st[S_TN] = tn
+    acc[A_DONE] = done
+    acc[A_CONTACT] = n_contact
+    acc[A_VIOL] = n_viol
+    acc[A_INV] = n_inv
+    acc[A_SCALED] = n_scaled
+    acc[A_EXCESS] = excess * ts
+    acc[A_DISS] = dissipated
+    acc[A_MAXPEN] = max_pen
+    acc[A_DIVERGED] = diverged
+    acc[A_OVERFLOW] = 1.0 if overflow else 0.0
+
+
+_inv3 = numba.njit(cache=True, inline="always")(_kin.inv3) if AVAILABLE else _kin.inv3
+_run = _njit(_tick_loop)
+
+
+class CompiledTick:
+    """The compiled tick bound to one :class:`~haptic_gym.loop.core.HapticLoop`.
+
+    Built by the loop on its first compiled :meth:`~haptic_gym.loop.core.HapticLoop.run`
+    (again after :meth:`~haptic_gym.loop.core.HapticLoop.configure`). Each :meth:`run` packs
+    the loop's carried state into the kernel's arrays, runs the ticks, and writes the state
+    back into the loop and its PC (:func:`haptic_gym.passivity.kernels.write_back`), so the
+    Python objects stay truthful and the two ticks can alternate.
+    """
+
+    def __init__(self, loop) -> None:
+        from haptic_gym.loop.tick import lsq_coefficients
+        from haptic_gym.loop.trace import EXCESS_TOL, PULL_TOL
+
+        self.loop = loop
+        dev = loop.device
+        o = loop.options
+        cfg = np.zeros(CFG_SIZE)
+        cfg[C_KIN : C_KIN + 9] = dev.kin.consts
+        w = loop.wall
+        cfg[C_ZW], cfg[C_KW], cfg[C_BW] = w.height, w.stiffness, w.signed_damping
+        cfg[C_UNI] = 1.0 if w.unilateral else 0.0
+        lims = loop.actuators.limits
+        for j in range(3):
+            cfg[C_LIM + j] = lims[j]
+            cfg[C_LT + j] = lims[j] * (1.0 + EXCESS_TOL)
+            cfg[C_IL + j] = 1.0 / lims[j]
+        cfg[C_PULL] = -PULL_TOL
+        cfg[C_CART] = 1.0 if loop.port == "cartesian" else 0.0
+        cfg[C_RES] = o.quantum or 0.0
+        ts = loop.ts
+        cfg[C_FILT] = 1.0 if o.velocity == "lowpass" else 0.0
+        cfg[C_LP] = math.exp(-2.0 * math.pi * o.velocity_cutoff * ts) if cfg[C_FILT] else 0.0
+        cfg[C_LSQ] = 1.0 if o.velocity == "lsq" else 0.0
+        if o.amplifier_bandwidth is not None:
+            lam = 2.0 * math.pi * o.amplifier_bandwidth * ts
+            cfg[C_AMP] = 1.0
+            cfg[C_AMP_A] = math.exp(-lam)
+            cfg[C_AMP_G] = (1.0 - cfg[C_AMP_A]) / lam
+        cfg[C_TS], cfg[C_INV_TS], cfg[C_NSUB] = ts, 1.0 / ts, loop.substeps
+        cfg[C_HOME : C_HOME + 3] = dev.home
+        self.cfg = cfg
+        self.idx = np.array([*dev.qadr_base, *dev.qadr_slide], dtype=np.int64)
+        nw = o.velocity_window if o.velocity == "lsq" else 0
+        self.lsq_c = np.array(lsq_coefficients(nw, ts) if nw else [], dtype=np.float64)
+        self.st = np.zeros(ST_SIZE)
+        self.acc = np.zeros(ACC_SIZE)
+        self.hist = np.zeros((nw, 3))
+        self.pend = np.zeros((o.delay_ticks, 3))
+        self.io = np.zeros((5, 3))
+        self.pc_out = np.zeros(_pck.OUT_SIZE)
+        self.no_trace = np.zeros((0, 58))
+        self.m_addr = dev.model._address
+        self.d_addr = dev.data._address
+
+    def run(self, n: int):
+        """Run ``n`` ticks; returns ``(RunStats, divergence reason or "")``."""
+        from haptic_gym.loop.core import RunStats
+
+        loop = self.loop
+        spec = _pck.kernel_spec(loop.pc)
+        if spec is None:  # pragma: no cover - the loop checks supports() first
+            raise ValueError("this PC has no compiled kernel")
+        pc_id, pc_params, pc_state = spec
+        st, dev = self.st, loop.device
+        st[S_P : S_P + 3] = loop._q_true
+        st[S_O : S_O + 3] = loop._q_enc
+        st[S_W : S_W + 3] = loop._vel
+        st[S_H : S_H + 3] = loop._tau_held
+        st[S_XP : S_XP + 3] = loop._x_prev
+        st[S_FH : S_FH + 3] = loop._f_held_cart
+        st[S_ETRUE] = loop.energy_true
+        st[S_TICK] = loop.tick
+        st[S_TGT : S_TGT + 3] = loop.target
+        st[S_Y : S_Y + 3] = loop._tau_amp
+        st[S_HI] = loop._hist_i
+        st[S_PI] = loop._pending_i
+        st[S_K : S_K + 3] = loop.last_tau_cmd
+        st[S_PEN] = loop.last_penetration
+        tb = loop.trace_buffer
+        st[S_TN] = tb.n
+        if len(loop._hist):
+            self.hist[:] = loop._hist
+        if len(loop._pending):
+            self.pend[:] = loop._pending
+        cfg = self.cfg
+        tv = loop.target_velocity
+        cfg[C_TV : C_TV + 3] = tv
+        cfg[C_MOVING] = 1.0 if (tv[0] != 0.0 or tv[1] != 0.0 or tv[2] != 0.0) else 0.0
+        acc = self.acc
+        acc[:] = 0.0
+        acc[A_OVERFLOW] = 1.0 if tb.overflow else 0.0
+        io = self.io
+        _run(
+            n,
+            MJ_STEP,
+            self.m_addr,
+            self.d_addr,
+            dev.data.qpos,
+            dev.data.ctrl,
+            dev.model.qpos_spring,
+            self.idx,
+            cfg,
+            self.lsq_c,
+            st,
+            self.hist,
+            self.pend,
+            pc_id,
+            pc_params,
+            pc_state,
+            tb.buf if tb.buf is not None else self.no_trace,
+            acc,
+            io[0],
+            io[1],
+            io[2],
+            io[3],
+            io[4],
+            self.pc_out,
+        )
+        done = int(acc[A_DONE])
+        loop._q_true = (float(st[S_P]), float(st[S_P + 1]), float(st[S_P + 2]))
+        loop._q_enc = (float(st[S_O]), float(st[S_O + 1]), float(st[S_O + 2]))
+        loop._vel = (float(st[S_W]), float(st[S_W + 1]), float(st[S_W + 2]))
+        loop._tau_held = (float(st[S_H]), float(st[S_H + 1]), float(st[S_H + 2]))
+        loop._x_prev = (float(st[S_XP]), float(st[S_XP + 1]), float(st[S_XP + 2]))
+        loop._f_held_cart = (float(st[S_FH]), float(st[S_FH + 1]), float(st[S_FH + 2]))
+        loop.energy_true = float(st[S_ETRUE])
+        loop.tick = int(st[S_TICK])
+        loop.target = (float(st[S_TGT]), float(st[S_TGT + 1]), float(st[S_TGT + 2]))
+        loop._tau_amp = (float(st[S_Y]), float(st[S_Y + 1]), float(st[S_Y + 2]))
+        loop._hist_i = int(st[S_HI])
+        loop._pending_i = int(st[S_PI])
+        for i in range(len(loop._hist)):
+            loop._hist[i] = self.hist[i].tolist()
+        for i in range(len(loop._pending)):
+            loop._pending[i] = self.pend[i].tolist()
+        loop.last_tau_cmd = (float(st[S_K]), float(st[S_K + 1]), float(st[S_K + 2]))
+        loop.last_penetration = float(st[S_PEN])
+        tb.n = int(st[S_TN])
+        tb.overflow = bool(acc[A_OVERFLOW])
+        out = self.pc_out
+        if done:
+            loop.last_x = loop._x_prev
+            loop.last_alpha = float(out[5])
+            loop.last_alpha_o = float(out[6])
+            loop.last_energy_after = float(out[3] + out[4])
+            _pck.write_back(loop.pc, pc_state, out)
+        else:
+            _pck.write_back(loop.pc, pc_state)
+        code = int(acc[A_DIVERGED])
+        reason = DIVERGED_REASONS.get(code, "")
+        if code == 3:  # let the Python PC name the bad value
+            io = self.io
+            try:
+                loop.pc.step(io[0], io[1], io[2], io[3], io[4])
+            except ValueError as exc:
+                raise ValueError(str(exc)) from None
+        stats = RunStats(
+            done,
+            int(acc[A_CONTACT]),
+            int(acc[A_VIOL]),
+            float(acc[A_EXCESS]),
+            int(acc[A_INV]),
+            float(acc[A_DISS]),
+            int(acc[A_SCALED]),
+            float(acc[A_MAXPEN]),
+        )
+        return stats, reason
