@@ -21,7 +21,7 @@ def held_contact(controller: str, active: bool, seconds: float, **kw) -> dict:
     loop.reset(position=(0.0, 0.0, WALL + 0.002), target=TARGET)
     n = int(seconds * 5000)
     loop.enable_trace(n)
-    assert loop.run(n) == n
+    assert loop.run(n).ticks == n
     assert not loop.diverged, loop.diverged_reason
     return loop.trace
 

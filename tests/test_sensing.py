@@ -25,7 +25,7 @@ def run(sensing, controller="prioritized-box", ticks=3000, active=True, target_d
     )
     loop.reset(position=(0.0, 0.0, WALL + 0.004), target=(0.0, 0.0, WALL + target_dz))
     loop.enable_trace(ticks)
-    assert loop.run(ticks) == ticks
+    assert loop.run(ticks).ticks == ticks
     assert not loop.diverged, loop.diverged_reason
     return loop, loop.trace
 
