@@ -20,8 +20,17 @@ DIRECTION_EPS = 1e-12
 #: below it (|f| < 1e-15 N or N·m) has no direction and counts as ``f_ref = 0``.
 VV_REST = 1e-30
 
+#: Largest magnitude accepted for an entry of ``f_ref``, ``v`` and ``f_max`` (N or N·m, m/s or
+#: rad/s); ``dx`` and ``f_held`` only enter the observer's work, which must stay finite.
+#: Inside it every built-in PC returns finite commands for any finite energy (squares and
+#: products such as ``Ts·f_max·|v|`` stay below 1e200, far from float64 overflow); beyond it
+#: the kernels' ``vᵀv`` and ``fᵀf`` can overflow to inf and give NaN commands, so such inputs
+#: are refused with a ``ValueError`` naming the entry.
+MAX_MAGNITUDE = 1e100
+_MAX_SQ = MAX_MAGNITUDE * MAX_MAGNITUDE
 
-def _as_vector(name: str, x: object) -> np.ndarray:
+
+def _as_vector(name: str, x: object, bounded: bool = False) -> np.ndarray:
     try:
         a = np.asarray(x, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -32,7 +41,31 @@ def _as_vector(name: str, x: object) -> np.ndarray:
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         raise ValueError(f"{name} must be finite, got {name}[{i}] = {float(a[i])!r}")
+    big = np.abs(a) > MAX_MAGNITUDE
+    if bounded and big.any():
+        i = int(np.flatnonzero(big)[0])
+        raise ValueError(
+            f"{name} entries must be at most {MAX_MAGNITUDE:g} in magnitude "
+            f"(haptic_gym.passivity.base.MAX_MAGNITUDE), got {name}[{i}] = {float(a[i])!r}"
+        )
     return a
+
+
+def check_energy(energy: object) -> float:
+    """An observer energy (J) as a finite float.
+
+    Raises:
+        ValueError: for a boolean, a non-number or a non-finite value.
+    """
+    try:
+        if isinstance(energy, (bool, np.bool_, str, bytes)):
+            raise TypeError
+        e = float(energy)  # type: ignore[arg-type]
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"energy must be a number of joules, got {energy!r}") from exc
+    if not math.isfinite(e):
+        raise ValueError(f"energy must be finite, got {e!r} J")
+    return e
 
 
 def check_inputs(
@@ -41,22 +74,18 @@ def check_inputs(
     """Validate one tick's PC inputs and return them as float64 arrays.
 
     Raises:
-        ValueError: naming the bad value: non-finite entries, shapes that differ, a non-finite
-            energy, or a limit ``f_max_i <= 0``.
+        ValueError: naming the bad value: non-finite entries or entries beyond
+            :data:`MAX_MAGNITUDE`, shapes that differ, a non-finite energy, or a limit
+            ``f_max_i <= 0``.
     """
-    f = _as_vector("f_ref", f_ref)
-    vv = _as_vector("v", v)
-    m = _as_vector("f_max", f_max)
+    f = _as_vector("f_ref", f_ref, bounded=True)
+    vv = _as_vector("v", v, bounded=True)
+    m = _as_vector("f_max", f_max, bounded=True)
     if not (f.shape == vv.shape == m.shape):
         raise ValueError(
             f"f_ref, v and f_max must have the same shape, got {f.shape}, {vv.shape}, {m.shape}"
         )
-    try:
-        e = float(energy)  # type: ignore[arg-type]
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"energy must be a number of joules, got {energy!r}") from exc
-    if not math.isfinite(e):
-        raise ValueError(f"energy must be finite, got {e!r} J")
+    e = check_energy(energy)
     low = m <= 0.0
     if low.any():
         i = int(np.flatnonzero(low)[0])
@@ -86,6 +115,8 @@ class PassivityController:
     summary: ClassVar[str] = ""
 
     def __init__(self, ts: float = 2e-4, observer: str = "displacement") -> None:
+        if isinstance(ts, (bool, np.bool_)):  # True would pass as 1.0 s
+            raise ValueError(f"ts must be a finite sample time > 0 s, got {ts!r}")
         self.observer = EnergyObserver(ts, observer)
         self.ts = self.observer.ts
         self._res = Dissipation(np.zeros(3))
@@ -109,8 +140,14 @@ class PassivityController:
         return self.observer.energy
 
     def reset(self, energy: float = 0.0) -> None:
-        """Start a new episode: observer energy ``energy`` J, no force held."""
-        self.observer.reset(energy)
+        """Start a new episode: observer energy ``energy`` J, no force held.
+
+        Raises:
+            ValueError: for a non-finite or non-numeric energy (NaN would disable the PC:
+                ``NaN < 0`` is false on every tick).
+        """
+        e = check_energy(energy)
+        self.observer.reset(e)
         self._held = None
         self._h0 = self._h1 = self._h2 = 0.0
 
@@ -210,8 +247,13 @@ class PassivityController:
                 else:
                     d0, d1, d2 = dx.tolist()
                     w = h0 * d0 + h1 * d1 + h2 * d2
-            s = f0 + f1 + f2 + v0 + v1 + v2 + w
-            if s - s != 0.0 or not (m0 > 0.0 and m1 > 0.0 and m2 > 0.0) or m0 + m1 + m2 == math.inf:
+            # one sum of squares: false for NaN, and above _MAX_SQ for inf or any entry beyond
+            # MAX_MAGNITUDE (an in-range vector whose norm exceeds it takes the general path)
+            q = (
+                f0 * f0 + f1 * f1 + f2 * f2 + v0 * v0 + v1 * v1 + v2 * v2
+                + m0 * m0 + m1 * m1 + m2 * m2
+            )  # fmt: skip
+            if not q <= _MAX_SQ or w - w != 0.0 or not (m0 > 0.0 and m1 > 0.0 and m2 > 0.0):
                 raise ValueError  # the general path names the bad value
         except (AttributeError, TypeError, ValueError):
             return self._step_general(f_ref, v, f_max, dx, f_held)
