@@ -17,6 +17,15 @@ from haptic_gym.device.actuators import TAU_MAX, Actuators
 from haptic_gym.device.model import DeltaDevice
 from haptic_gym.envs.hand import HandImpedance
 from haptic_gym.loop import DEFAULT_SUBSTEPS, LOOP_RATE, TS, HapticLoop
+from haptic_gym.validation import (
+    MAX_TRACE_TICKS,
+    ConfigError,
+    check_bool,
+    check_choice,
+    check_float,
+    check_int,
+    check_vector,
+)
 from haptic_gym.world.wall import PAPER_DAMPING, PAPER_STIFFNESS, Wall
 
 __all__ = [
@@ -83,6 +92,54 @@ ANISOTROPY_SPEED = 0.2
 DIVERSITY_DISTANCE = 0.005
 #: Time constant of that recent mean (exponential moving average, s).
 DIVERSITY_TAU = 0.5
+
+
+#: Options :meth:`HapticWallEnv.reset` understands.
+RESET_OPTIONS = ("start_position", "target", "reset_noise")
+#: Largest ``reset_noise`` (m): beyond it the start leaves the device's workspace.
+MAX_RESET_NOISE = 0.05
+#: Largest ``width`` / ``height`` of an ``"rgb_array"`` frame (pixels).
+MAX_FRAME_PIXELS = 4096
+
+
+def _positive_per_joint(name: str, value: object, unit: str) -> float | tuple[float, ...]:
+    """One number > 0 or three (one per joint), checked."""
+    if isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool):
+        return check_float(name, value, lo=0.0, lo_open=True, unit=unit)
+    a = check_vector(name, value, 3, unit=unit)
+    if not np.all(a > 0.0):
+        raise ConfigError(f"{name} must be > 0 {unit} on every joint, got {a.tolist()}")
+    return tuple(a.tolist())
+
+
+def _optional_positive(name: str, value: object, unit: str) -> float | None:
+    return None if value is None else check_float(name, value, lo=0.0, lo_open=True, unit=unit)
+
+
+def _hand(value: object) -> HandImpedance | None:
+    if value is None or isinstance(value, HandImpedance):
+        return value
+    if not isinstance(value, dict):
+        raise ConfigError(f"hand must be a HandImpedance, a dict or None, got {value!r}")
+    fields = ("mass", "stiffness", "damping")
+    for k, v in value.items():
+        if k not in fields:
+            raise ConfigError(f"hand has no field {k!r}; fields are {', '.join(fields)}")
+        check_float(f"hand[{k!r}]", v, lo=0.0)
+    return HandImpedance(**{k: float(v) for k, v in value.items()})
+
+
+def _reward_weights(value: object) -> dict[str, float]:
+    weights = dict(DEFAULT_REWARD_WEIGHTS)
+    if value is None:
+        return weights
+    if not isinstance(value, dict):
+        raise ConfigError(f"reward_weights must be a dict of term: weight, got {value!r}")
+    for k, v in value.items():
+        if k not in weights:
+            raise ConfigError(f"unknown reward term {k!r}; terms are {REWARD_TERMS}")
+        weights[k] = check_float(f"reward_weights[{k!r}]", v)
+    return weights
 
 
 def _has_display() -> bool:
@@ -293,6 +350,40 @@ class HapticWallEnv(gym.Env):
         height: int = 480,
     ) -> None:
         super().__init__()
+        # every value is checked here, before anything is built (haptic_gym.validation)
+        from haptic_gym.passivity.observer import FORMS
+
+        check_choice("observer", observer, FORMS)
+        check_choice("port", port, ("joint", "cartesian"))
+        active_wall = check_bool("active_wall", active_wall)
+        wall_unilateral = check_bool("wall_unilateral", wall_unilateral)
+        record_trace = check_bool("record_trace", record_trace)
+        gravity_balanced = check_bool("gravity_balanced", gravity_balanced)
+        wall_height = check_float("wall_height", wall_height, unit="m")
+        wall_stiffness = check_float("wall_stiffness", wall_stiffness, lo=0.0, unit="N/m")
+        wall_damping = check_float("wall_damping", wall_damping, lo=0.0, unit="N·s/m")
+        tau_max = _positive_per_joint("tau_max", tau_max, "N·m")
+        torque_scale = _positive_per_joint("torque_scale", torque_scale, "")
+        operator_rate = check_float("operator_rate", operator_rate, lo=0.0, lo_open=True, unit="Hz")
+        episode_seconds = check_float(
+            "episode_seconds", episode_seconds, lo=0.0, lo_open=True, unit="s"
+        )
+        max_target_speed = check_float(
+            "max_target_speed", max_target_speed, lo=0.0, lo_open=True, unit="m/s"
+        )
+        hand = _hand(hand)
+        hand_force_limit = check_float(
+            "hand_force_limit", hand_force_limit, lo=0.0, lo_open=True, unit="N"
+        )
+        if start_position is not None:
+            start_position = tuple(check_vector("start_position", start_position, unit="m"))
+        reset_noise = check_float("reset_noise", reset_noise, lo=0.0, hi=MAX_RESET_NOISE, unit="m")
+        substeps = check_int("substeps", substeps, lo=1, hi=1000)
+        encoder_resolution = _optional_positive("encoder_resolution", encoder_resolution, "rad")
+        velocity_cutoff = _optional_positive("velocity_cutoff", velocity_cutoff, "Hz")
+        weights = _reward_weights(reward_weights)
+        width = check_int("width", width, lo=1, hi=MAX_FRAME_PIXELS)
+        height = check_int("height", height, lo=1, hi=MAX_FRAME_PIXELS)
         ratio = LOOP_RATE / float(operator_rate) if operator_rate and operator_rate > 0 else 0.0
         if not (math.isfinite(ratio) and ratio >= 1.0 and abs(ratio - round(ratio)) < 1e-9):
             raise ValueError(
@@ -310,6 +401,12 @@ class HapticWallEnv(gym.Env):
             )
         self.max_steps = round(n_steps)
         self.episode_seconds = self.max_steps * self.dt
+        if record_trace and self.max_steps * self.ticks_per_step > MAX_TRACE_TICKS:
+            raise ConfigError(
+                f"episode_seconds must be at most {MAX_TRACE_TICKS / LOOP_RATE:g} s with "
+                f"record_trace=True (the trace is preallocated, at most {MAX_TRACE_TICKS} "
+                f"ticks), got {episode_seconds!r} s"
+            )
         if reward_mode not in REWARD_MODES:
             raise ValueError(f"reward_mode must be one of {REWARD_MODES}, got {reward_mode!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -317,20 +414,9 @@ class HapticWallEnv(gym.Env):
                 f"render_mode must be None or one of {self.metadata['render_modes']}, got "
                 f"{render_mode!r}" + ("" if _has_display() else " ('human' needs a display)")
             )
-        if not (math.isfinite(max_target_speed) and max_target_speed > 0):
-            raise ValueError(f"max_target_speed must be > 0 m/s, got {max_target_speed!r}")
-        if not (math.isfinite(reset_noise) and reset_noise >= 0):
-            raise ValueError(f"reset_noise must be >= 0 m, got {reset_noise!r}")
-        weights = dict(DEFAULT_REWARD_WEIGHTS)
-        for k, v in (reward_weights or {}).items():
-            if k not in weights:
-                raise ValueError(f"unknown reward term {k!r}; terms are {REWARD_TERMS}")
-            weights[k] = float(v)
         self.reward_mode = reward_mode
         self.reward_weights = weights
         self._mode_terms = frozenset(MODE_TERMS[reward_mode])
-        if isinstance(hand, dict):
-            hand = HandImpedance(**hand)
         self.observer = observer
         self.max_target_speed = float(max_target_speed)
         self.hand_force_limit = float(hand_force_limit)
@@ -401,18 +487,38 @@ class HapticWallEnv(gym.Env):
         Options:
             ``start_position`` (m, 3): handle start, overrides the constructor's;
             ``target`` (m, 3): initial hand target (default: the handle);
-            ``reset_noise`` (m): overrides the constructor's for this reset.
+            ``reset_noise`` (m, in ``[0, 0.05]``): overrides the constructor's for this reset.
+
+        Raises:
+            ValueError: (``ConfigError``) for an unknown option, a non-finite or wrongly
+                shaped position, or a noise outside ``[0, 0.05]`` m, before anything is reset;
+                ``KinematicsError`` for a start the device cannot reach.
         """
-        super().reset(seed=seed)
+        if options is not None and not isinstance(options, dict):
+            raise ConfigError(f"options must be a dict or None, got {options!r}")
         options = options or {}
-        start = np.asarray(options.get("start_position", self.start_position), dtype=np.float64)
-        noise = float(options.get("reset_noise", self.reset_noise))
+        for k in options:
+            if k not in RESET_OPTIONS:
+                raise ConfigError(
+                    f"unknown reset option {k!r}; options are {', '.join(RESET_OPTIONS)}"
+                )
+        start = (
+            check_vector("start_position", options["start_position"], unit="m")
+            if options.get("start_position") is not None
+            else np.asarray(self.start_position, dtype=np.float64)
+        )
+        target = options.get("target")
+        if target is not None:
+            target = check_vector("target", target, unit="m")
+        noise = self.reset_noise
+        if options.get("reset_noise") is not None:
+            noise = check_float(
+                "reset_noise", options["reset_noise"], lo=0.0, hi=MAX_RESET_NOISE, unit="m"
+            )
+        super().reset(seed=seed)
         if noise > 0.0:
             start = start + self.np_random.uniform(-noise, noise, 3)
-        target = options.get("target")
-        target = start if target is None else np.asarray(target, dtype=np.float64)
-        if start.shape != (3,) or target.shape != (3,):
-            raise ValueError("start_position and target must have 3 entries (m)")
+        target = start if target is None else target
         target = np.clip(target, self.target_low, self.target_high)
         self.loop.reset(tuple(start.tolist()), tuple(target.tolist()))
         if self.record_trace:

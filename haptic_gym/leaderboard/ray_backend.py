@@ -15,6 +15,21 @@ from typing import Any
 from haptic_gym.leaderboard.runner import EpisodeFn, _crash_record, run_one
 
 
+def check_ray(address: str | None) -> None:
+    """Refuse a Ray run that cannot start, before any work: Ray missing, or an address that
+    does not accept a connection within
+    :data:`~haptic_gym.validation.RAY_CONNECT_TIMEOUT_S` (10 s).
+
+    Raises:
+        ConfigError: naming the extra to install or the unreachable address.
+    """
+    from haptic_gym.validation import probe_address, require_extra
+
+    require_extra("ray", "the Ray backend (--backend ray)")
+    if address is not None:
+        probe_address(address)
+
+
 def iter_ray(
     episodes: Sequence[Mapping[str, Any]],
     episode_fn: str | EpisodeFn | None = None,

@@ -29,7 +29,6 @@ import concurrent.futures as cf
 import contextlib
 import functools
 import hashlib
-import importlib
 import json
 import math
 import multiprocessing as mp
@@ -123,22 +122,16 @@ def resolve_episode_fn(spec: str | EpisodeFn | None) -> EpisodeFn:
     """An episode function from a callable, a ``"module:function"`` path, or ``None`` (real).
 
     Raises:
-        ValueError: for a path that cannot be imported or does not name a callable.
+        ValueError: for a path that cannot be imported or does not name a callable (one
+            line, from :func:`haptic_gym.validation.load_attr`).
     """
     if spec is None:
         return default_episode
     if callable(spec):
         return spec
-    mod_name, sep, attr = str(spec).partition(":")
-    if not sep:
-        raise ValueError(f"episode function must be 'module:function', got {spec!r}")
-    try:
-        fn = getattr(importlib.import_module(mod_name), attr)
-    except (ImportError, AttributeError) as exc:
-        raise ValueError(f"cannot load episode function {spec!r}: {exc}") from exc
-    if not callable(fn):
-        raise ValueError(f"episode function {spec!r} is not callable")
-    return fn
+    from haptic_gym.validation import load_attr
+
+    return load_attr(str(spec), "episode function", callable, "a function")
 
 
 def _clean_metrics(m: Any) -> dict[str, float | None]:
@@ -541,6 +534,12 @@ def run_leaderboard(
     """
     if backend not in ("local", "ray"):
         raise ValueError(f"backend must be 'local' or 'ray', got {backend!r}")
+    if isinstance(episode_fn, str):
+        resolve_episode_fn(episode_fn)  # a bad path is refused before anything runs
+    if backend == "ray":
+        from haptic_gym.leaderboard.ray_backend import check_ray
+
+        check_ray(address)
     t0 = time.perf_counter()
     s, entry_errors = prepare_suite(suite, seeds, quick)
     names, cerr = resolve_controllers(controllers)
