@@ -156,6 +156,10 @@ def make_scenario_env(
     from haptic_gym.envs.haptic_wall import HapticWallEnv
 
     sc = get_scenario(scenario)
+    if sc.operator.startswith(AGENT_PREFIX):  # before the env is built: torch must import
+        from haptic_gym.validation import require_extra
+
+        require_extra("rl", f"scenario {scenario!r} (a trained agent)")
     dev = sc.device if device is None else device
     if dev not in DEVICE_SETTINGS:
         raise ValueError(f"unknown device setting {dev!r}; known: {', '.join(DEVICE_SETTINGS)}")

@@ -24,6 +24,8 @@ from __future__ import annotations
 
 import hashlib
 import json
+import pickle
+import re
 import warnings
 import zipfile
 from collections.abc import Mapping, Sequence
@@ -32,6 +34,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from haptic_gym.validation import ConfigError, check_name, require_extra
 
 __all__ = [
     "CARD_FORMAT",
@@ -270,8 +274,7 @@ def export_agent(
     """
     import torch
 
-    if not name or not all(c.isalnum() or c in "-_" for c in name):
-        raise ValueError(f"agent name must be letters, digits, '-' or '_', got {name!r}")
+    check_name("agent name", name)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     policy = model.policy
@@ -323,18 +326,65 @@ def agent_card(path: str | Path) -> dict[str, Any]:
     """Read and check a model card.
 
     Raises:
-        ValueError: if the file is not a card of :data:`CARD_FORMAT`.
+        ValueError: if the file is not a card of :data:`CARD_FORMAT` (a zip archive renamed
+            ``.json``, bytes that are not UTF-8 JSON, or JSON of another format), one line.
+        OSError: if the file cannot be read.
     """
     p = Path(path)
-    card = json.loads(p.read_text(encoding="utf-8"))
+    raw = p.read_bytes()
+    if raw[:4] == b"PK\x03\x04":
+        raise ConfigError(
+            f"{p}: refused: this is a zip archive (an SB3 model?), not a JSON model card; "
+            "nothing in it was read"
+        )
+    try:
+        card = json.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"{p}: not a haptic-gym agent card (not UTF-8 JSON: {exc})") from None
     if not isinstance(card, dict) or card.get("format") != CARD_FORMAT:
-        raise ValueError(f"{p}: not a haptic-gym agent card (format {CARD_FORMAT!r})")
+        raise ConfigError(f"{p}: not a haptic-gym agent card (format {CARD_FORMAT!r})")
     return card
 
 
-def _load_safe(card_path: Path, num_threads: int | None) -> TrainedOperator:
+def _refusal_reason(exc: BaseException) -> str:
+    """What torch's ``weights_only`` loader objected to, without its advice to turn it off."""
+    text = str(exc)
+    m = re.search(r"[Uu]nsupported (?:GLOBAL|global|operand)[^\n]*", text)
+    if m:
+        return m.group(0).strip().rstrip(".")
+    lines = [
+        ln.strip()
+        for ln in text.splitlines()
+        if ln.strip() and "weights_only" not in ln and "documentation" not in ln
+    ]
+    return lines[0].rstrip(".") if lines else type(exc).__name__
+
+
+def _load_weights(weights: Path) -> Any:
+    """``torch.load(weights_only=True)``; a refusal becomes one line saying what and why.
+
+    Raises:
+        UnsafeCheckpointError: if the file holds anything but tensors (nothing was run).
+        ValueError: if the file is not a torch file at all.
+    """
     import torch
 
+    try:
+        return torch.load(weights, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as exc:
+        raise UnsafeCheckpointError(
+            f"{weights}: refused: the weights hold Python objects, not only tensors "
+            f"({_refusal_reason(exc)}); nothing in the file was run. Use only weights "
+            "written by export_agent"
+        ) from None
+    except (RuntimeError, EOFError, OSError, ValueError) as exc:
+        raise ConfigError(
+            f"{weights}: not a torch state-dict file ({_refusal_reason(exc)})"
+        ) from None
+
+
+def _load_safe(card_path: Path, num_threads: int | None) -> TrainedOperator:
+    require_extra("rl", "loading a trained agent")
     card = agent_card(card_path)
     weights = card_path.with_name(card.get("weights", card_path.stem + ".pth"))
     if not weights.is_file():
@@ -342,7 +392,7 @@ def _load_safe(card_path: Path, num_threads: int | None) -> TrainedOperator:
     digest = card.get("weights_sha256")
     if digest is not None and _sha256(weights) != digest:
         raise ValueError(f"{weights}: SHA-256 does not match the card (corrupted or replaced)")
-    state = torch.load(weights, map_location="cpu", weights_only=True)
+    state = _load_weights(weights)
     policy = build_policy(card)
     policy.load_state_dict(state)
     obs = card["observation"]
@@ -353,8 +403,13 @@ def _load_safe(card_path: Path, num_threads: int | None) -> TrainedOperator:
 
 def _zip_algo(path: Path) -> str:
     """``"ppo"`` or ``"sac"`` from an SB3 zip's ``data`` JSON, read without unpickling."""
-    with zipfile.ZipFile(path) as zf:
-        data = json.loads(zf.read("data"))
+    try:
+        with zipfile.ZipFile(path) as zf:
+            data = json.loads(zf.read("data"))
+    except (zipfile.BadZipFile, KeyError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"{path}: not a stable-baselines3 zip ({exc})") from None
+    if not isinstance(data, dict) or not isinstance(data.get("policy_class", {}), dict):
+        raise ConfigError(f"{path}: not a stable-baselines3 zip (no policy_class entry)")
     module = str(data.get("policy_class", {}).get("__module__", ""))
     if module.startswith("stable_baselines3.sac"):
         return "sac"
@@ -385,7 +440,8 @@ def load_operator(
     Raises:
         UnsafeCheckpointError: for a ``.zip`` without ``trust=True`` (after an
             :class:`UnsafeCheckpointWarning`): nothing was unpickled.
-        ValueError, FileNotFoundError: for a bad card or missing weights.
+        ValueError, FileNotFoundError: for a bad card or missing weights; ``ConfigError``
+            naming the ``rl`` extra when torch or stable-baselines3 is missing.
     """
     p = Path(path)
     if p.suffix == ".zip":
@@ -398,6 +454,7 @@ def load_operator(
             )
             warnings.warn(msg, UnsafeCheckpointWarning, stacklevel=2)
             raise UnsafeCheckpointError(msg)
+        require_extra("rl", "loading an SB3 zip")
         kind = algo or _zip_algo(p)
         if kind == "ppo":
             from stable_baselines3 import PPO as Algo
@@ -442,8 +499,13 @@ def shipped_card(name: str) -> dict[str, Any]:
     """The model card of a shipped agent.
 
     Raises:
-        ValueError: for an unknown name (the message lists the shipped ones).
+        ValueError: for an unknown name (the message lists the shipped ones) or one that is
+            not a plain name (``../x``: names never leave the agent folder).
     """
+    try:
+        check_name("agent name", name)
+    except ConfigError as exc:
+        raise ConfigError(f"{exc}; shipped agents: {', '.join(list_agents())}") from None
     path = _zoo() / f"{name}.json"
     if not path.is_file():
         raise ValueError(f"unknown agent {name!r}; shipped agents: {', '.join(list_agents())}")

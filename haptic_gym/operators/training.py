@@ -409,14 +409,23 @@ def train_operator(
     Returns:
         A :class:`TrainResult`.
     """
+    from haptic_gym.validation import check_int, check_name, require_extra
+
+    require_extra("rl", "training an operator")
     import torch
 
     if timesteps < 1:
         raise ValueError(f"timesteps must be >= 1, got {timesteps}")
     if threads is not None:
-        torch.set_num_threads(int(threads))
+        threads = check_int("threads", threads, lo=1, hi=1024)
+    # the name becomes file names in out: refused before any training, not after
+    name = check_name(
+        "agent name (--name; default <mode>-<against>-<algo>-s<seed>)",
+        name or f"{mode}-{against}-{algo}-s{seed}",
+    )
+    if threads is not None:
+        torch.set_num_threads(threads)
     config = env_config(against, mode, device, episode_seconds, reward_weights=reward_weights)
-    name = name or f"{mode}-{against}-{algo}-s{seed}"
     venv = make_vec(config, n_envs, vec)
     model = make_model(algo, venv, seed, net_arch, tensorboard, **algo_kwargs)
     progress_cb, eval_cls = _callbacks()
