@@ -1,9 +1,65 @@
-"""The ``haptic-gym`` command."""
+"""The ``haptic-gym`` command (also ``python -m haptic_gym``).
+
+Every option is checked by its ``type=`` (:mod:`haptic_gym.validation`) or, for names that
+need the registry, before the work starts; a bad value ends the command with exit status 2
+and one line on stderr naming the option, the value and what was expected.
+"""
 
 from __future__ import annotations
 
 import argparse
 import sys
+import warnings
+from typing import NoReturn
+
+from haptic_gym.validation import (
+    MAX_RECORDED_SECONDS,
+    arg_float,
+    arg_int,
+    arg_out_file,
+)
+
+#: Largest ``bench --ticks`` (the inputs are drawn up front: about 120 MB at the limit).
+MAX_BENCH_TICKS = 1_000_000
+#: Largest seed the commands take (numpy seeds are unbounded; this keeps them printable).
+MAX_SEED = 2**63 - 1
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """An ``argparse`` parser whose usage errors are one line: ``prog: error: message``.
+
+    ``catalog=True`` appends the known controllers, scenarios, suites and agents to
+    ``--help`` (looked up when help is printed, not when the parser is built).
+    """
+
+    def __init__(self, *args, catalog: bool = False, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.catalog = catalog
+
+    def error(self, message: str) -> NoReturn:
+        """Print one line and exit with status 2 (argparse prints the whole usage)."""
+        msg = " ".join(message.split())
+        self.exit(2, f"{self.prog}: error: {msg} (see {self.prog} --help)\n")
+
+    def format_help(self) -> str:
+        text = super().format_help()
+        return text + "\n" + catalog_text() if self.catalog else text
+
+
+def catalog_text() -> str:
+    """The names ``--help`` lists: controllers, scenarios, suites and shipped agents."""
+    from haptic_gym.leaderboard.suite import list_suites
+    from haptic_gym.operators.trained import list_agents
+    from haptic_gym.passivity import list_controllers
+    from haptic_gym.scenarios import SCENARIOS
+
+    rows = [
+        ("controllers", list_controllers(), " (or package.module:Class)"),
+        ("scenarios", list(SCENARIOS), ""),
+        ("suites", list_suites(), " (or a suite .json)"),
+        ("agents", list_agents(), " (run them with --scenario agent:<name>; rl extra)"),
+    ]
+    return "\n".join(f"{k}: {', '.join(v) or 'none'}{tail}" for k, v, tail in rows) + "\n"
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -29,20 +85,16 @@ def _run(args: argparse.Namespace) -> int:
     from haptic_gym.metrics import summarize
     from haptic_gym.scenarios import run_scenario
 
-    try:
-        trace, info = run_scenario(
-            args.controller,
-            args.scenario,
-            seed=args.seed,
-            device=args.device,
-            duration=args.duration,
-            observer=args.observer,
-            progress=not args.json,
-            port=args.port,
-        )
-    except ValueError as exc:
-        print(f"haptic-gym run: error: {exc}", file=sys.stderr)
-        return 2
+    trace, info = run_scenario(
+        args.controller,
+        args.scenario,
+        seed=args.seed,
+        device=args.device,
+        duration=args.duration,
+        observer=args.observer,
+        progress=not args.json,
+        port=args.port,
+    )
     m = summarize(trace)
     m["diverged"] = float(bool(info.get("diverged", False)))
     if args.json:
@@ -74,23 +126,47 @@ def _run(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``haptic-gym`` (exposed for tests and docs)."""
-    p = argparse.ArgumentParser(prog="haptic-gym", description="Benchmark for haptic stabilizers.")
+    p = ArgumentParser(
+        prog="haptic-gym",
+        description="Benchmark for haptic stabilizers.",
+        catalog=True,
+    )
     sub = p.add_subparsers(dest="command", required=True)
     b = sub.add_parser("bench", help="speed benchmarks (ratios against a same-run baseline)")
     b.add_argument("what", choices=["controllers", "env", "leaderboard"])
-    b.add_argument("--ticks", type=int, default=10_000, help="controller ticks (default 10000)")
-    b.add_argument("--seconds", type=float, default=2.0, help="simulated seconds per env run")
-    b.add_argument("--seed", type=int, default=0)
+    b.add_argument(
+        "--ticks",
+        type=arg_int(1, MAX_BENCH_TICKS),
+        default=10_000,
+        help=f"controller ticks, 1 to {MAX_BENCH_TICKS} (default 10000)",
+    )
+    b.add_argument(
+        "--seconds",
+        type=arg_float(0.0, MAX_RECORDED_SECONDS, lo_open=True, unit="s"),
+        default=2.0,
+        help=f"simulated seconds per env run, at most {MAX_RECORDED_SECONDS:g} (default 2)",
+    )
+    b.add_argument("--seed", type=arg_int(0, MAX_SEED), default=0)
     b.set_defaults(func=_bench)
-    r = sub.add_parser("run", help="run one scenario episode and print its metrics")
+    r = sub.add_parser("run", help="run one scenario episode and print its metrics", catalog=True)
     r.add_argument("--controller", default="prioritized-box", help="PC name or pkg.mod:Class")
     r.add_argument("--scenario", default="approach-hold")
-    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--seed", type=arg_int(0, MAX_SEED), default=0)
     r.add_argument("--device", default=None, help="device setting (default: the scenario's)")
-    r.add_argument("--duration", type=float, default=None, help="episode length (s)")
+    r.add_argument(
+        "--duration",
+        type=arg_float(0.0, MAX_RECORDED_SECONDS, lo_open=True, unit="s"),
+        default=None,
+        help=f"episode length (s), at most {MAX_RECORDED_SECONDS:g} (the trace is preallocated)",
+    )
     r.add_argument("--observer", default="displacement", choices=["displacement", "power"])
     r.add_argument("--port", default="joint", choices=["joint", "cartesian"])
-    r.add_argument("--plot", default=None, help="write a figure in the paper's layout here")
+    r.add_argument(
+        "--plot",
+        type=arg_out_file((".png", ".pdf", ".svg")),
+        default=None,
+        help="write a figure in the paper's layout here (.png, .pdf or .svg)",
+    )
     r.add_argument("--json", action="store_true", help="print the metrics as JSON")
     r.set_defaults(func=_run)
     from haptic_gym.leaderboard.cli import add_leaderboard_parser
@@ -103,9 +179,34 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``haptic-gym`` command."""
+    """Entry point of the ``haptic-gym`` command.
+
+    Returns:
+        The exit status: 0 on success, 2 for a bad option or input (one line on stderr, no
+        traceback), or what the sub-command returns.
+    """
     args = build_parser().parse_args(argv)
-    return int(args.func(args) or 0)
+    fmt = warnings.formatwarning
+    warnings.formatwarning = _one_line_warning
+    try:
+        return int(args.func(args) or 0)
+    except (ValueError, OSError) as exc:  # the project's refusals: one line, exit 2
+        msg = " ".join(str(exc).split()) or type(exc).__name__
+        kind = "refused" if isinstance(exc, PermissionError) else "error"
+        print(f"haptic-gym {args.command}: {kind}: {msg}", file=sys.stderr)
+        return 2
+    finally:
+        warnings.formatwarning = fmt
+
+
+def _one_line_warning(message, category, filename, lineno, line=None) -> str:
+    """Warnings as ``haptic-gym: warning: ...``; an unsafe-checkpoint warning prints nothing,
+    because the refusal that follows it says the same in one line."""
+    from haptic_gym.operators.trained import UnsafeCheckpointWarning
+
+    if issubclass(category, UnsafeCheckpointWarning):
+        return ""
+    return f"haptic-gym: warning: {' '.join(str(message).split())}\n"
 
 
 if __name__ == "__main__":

@@ -24,6 +24,7 @@ import numpy as np
 __all__ = [
     "AGENT_NAME_RE",
     "EXTRAS",
+    "MAX_RECORDED_SECONDS",
     "MAX_TRACE_TICKS",
     "ConfigError",
     "PluginError",
@@ -32,6 +33,7 @@ __all__ = [
     "arg_int",
     "arg_name",
     "arg_out_dir",
+    "arg_out_file",
     "arg_seeds",
     "check_bool",
     "check_choice",
@@ -44,10 +46,13 @@ __all__ = [
     "require_extra",
 ]
 
-#: Longest per-tick trace an episode may preallocate (ticks): 120 s at 5 kHz. The loop
-#: allocates the trace up front (58 float64 columns, 464 bytes a tick: about 280 MB here), so
-#: longer recorded episodes are refused rather than attempted.
-MAX_TRACE_TICKS = 600_000
+#: Longest recorded episode (s): ``--duration``, ``--seconds`` and ``episode_seconds`` with a
+#: trace are refused above it.
+MAX_RECORDED_SECONDS = 120.0
+#: Longest per-tick trace an episode may preallocate (ticks): 120 s at the 5 kHz loop rate.
+#: The loop allocates the trace up front (58 float64 columns, 464 bytes a tick: about 280 MB
+#: at the limit), so longer recorded episodes are refused rather than attempted.
+MAX_TRACE_TICKS = int(MAX_RECORDED_SECONDS * 5000)
 
 #: Agent and file-stem names: letters, digits, ``-`` and ``_`` (no path separators, no dots).
 AGENT_NAME_RE = re.compile(r"[A-Za-z0-9_-]{1,128}")
@@ -378,7 +383,7 @@ def arg_choice_list(choices: Sequence[str] | None = None) -> Callable[[str], lis
     return _argtype(conv, "list")
 
 
-def _out_dir(s: str) -> Path:
+def _out_dir(s: str) -> str:
     if not s.strip():
         raise ConfigError("output folder must be a path, got ''")
     p = Path(s)
@@ -387,8 +392,27 @@ def _out_dir(s: str) -> Path:
     for parent in p.parents:
         if parent.exists() and not parent.is_dir():
             raise ConfigError(f"output folder {s!r} is inside a file ({str(parent)!r})")
-    return p
+    return s
 
 
-#: argparse ``type=`` for an output folder: refused if it names an existing file.
+#: argparse ``type=`` for an output folder (returned as given): refused if it names an
+#: existing file or lies inside one.
 arg_out_dir = _argtype(_out_dir, "folder")
+
+
+def arg_out_file(suffixes: Sequence[str]) -> Callable[[str], str]:
+    """An argparse ``type=`` for a file to write: one of ``suffixes``, not a folder, not
+    inside a file (its parent folders are created when it is written)."""
+
+    def conv(s: str) -> str:
+        p = Path(s)
+        if p.suffix.lower() not in suffixes:
+            raise ConfigError(f"file must end in {', '.join(suffixes)}, got {s!r}")
+        if p.is_dir():
+            raise ConfigError(f"{s!r} is an existing folder; give a file name")
+        for parent in p.parents:
+            if parent.exists() and not parent.is_dir():
+                raise ConfigError(f"{s!r} is inside a file ({str(parent)!r})")
+        return s
+
+    return _argtype(conv, "file")

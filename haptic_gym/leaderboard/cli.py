@@ -12,10 +12,20 @@ from pathlib import Path
 
 from haptic_gym.leaderboard.runner import DEFAULT_OUT
 from haptic_gym.leaderboard.suite import DEFAULT_SUITE, SuiteError
+from haptic_gym.validation import ConfigError, arg_int, arg_out_dir
 
 
-def _csv(s: str) -> list[str]:
-    return [x.strip() for x in s.split(",") if x.strip()]
+def _names(text: str) -> list[str]:
+    """``--controllers A,B``: a non-empty list (``""`` used to mean every controller)."""
+    items = [x.strip() for x in text.split(",")]
+    if not text.strip() or not all(items):
+        raise ConfigError(f"--controllers must be comma-separated names, got {text!r}")
+    return items
+
+
+#: Largest ``--seeds`` (episodes per suite entry) and ``--jobs``.
+MAX_SEEDS = 1000
+MAX_JOBS = 1024
 
 
 def run_cli(args: argparse.Namespace) -> int:
@@ -34,9 +44,13 @@ def run_cli(args: argparse.Namespace) -> int:
     from haptic_gym.leaderboard.runner import run_leaderboard
 
     out = Path(args.out)
+    if args.controllers is not None:
+        _names(args.controllers)
+    if args.address is not None and args.backend != "ray":
+        raise ConfigError(f"--address {args.address!r} needs --backend ray")
     try:
         res = run_leaderboard(
-            controllers=_csv(args.controllers) if args.controllers else None,
+            controllers=None if args.controllers is None else _names(args.controllers),
             suite=args.suite,
             seeds=args.seeds,
             out=out,
@@ -111,18 +125,31 @@ def add_leaderboard_parser(sub: argparse._SubParsersAction) -> argparse.Argument
     p.add_argument(
         "--suite", default=DEFAULT_SUITE, help=f"suite name or .json path (default {DEFAULT_SUITE})"
     )
-    p.add_argument("--seeds", type=int, metavar="N", help="seeds per entry (default: the suite's)")
+    p.add_argument(
+        "--seeds",
+        type=arg_int(1, MAX_SEEDS),
+        metavar="N",
+        help=f"seeds per entry, 1 to {MAX_SEEDS} (default: the suite's)",
+    )
     p.add_argument(
         "--out",
+        type=arg_out_dir,
         default=str(DEFAULT_OUT),
         metavar="DIR",
         help=f"output folder (default {DEFAULT_OUT})",
     )
     p.add_argument(
-        "--jobs", type=int, metavar="N", help="worker processes (default: one per core; 0: none)"
+        "--jobs",
+        type=arg_int(0, MAX_JOBS),
+        metavar="N",
+        help="worker processes (default: one per core; 0: none)",
     )
     p.add_argument("--backend", choices=["local", "ray"], default="local")
-    p.add_argument("--address", help="Ray cluster address (--backend ray; default: local Ray)")
+    p.add_argument(
+        "--address",
+        help="Ray cluster address, host:port or ray://host:port (--backend ray; default: "
+        "local Ray); refused if it does not answer within 10 s",
+    )
     p.add_argument("--quick", action="store_true", help="smoke test: 0.5 s episodes, one seed")
     p.add_argument("--fresh", action="store_true", help="ignore stored results, run all again")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

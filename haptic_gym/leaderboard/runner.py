@@ -131,7 +131,24 @@ def resolve_episode_fn(spec: str | EpisodeFn | None) -> EpisodeFn:
         return spec
     from haptic_gym.validation import load_attr
 
-    return load_attr(str(spec), "episode function", callable, "a function")
+    return load_attr(
+        str(spec),
+        "episode function",
+        _takes_episode_kwargs,
+        "a function taking controller, scenario, seed, device and duration keywords",
+    )
+
+
+def _takes_episode_kwargs(fn: object) -> bool:
+    import inspect
+
+    if not callable(fn):
+        return False
+    try:
+        inspect.signature(fn).bind(controller="", scenario="", seed=0, device="", duration=1.0)
+    except (TypeError, ValueError):
+        return False
+    return True
 
 
 def _clean_metrics(m: Any) -> dict[str, float | None]:

@@ -316,13 +316,18 @@ def suite_path(name: str) -> Path:
         return p
     res = resources.files("haptic_gym.assets") / f"{name}.json"
     if not res.is_file():
-        avail = sorted(
-            f.name[: -len(".json")]
-            for f in resources.files("haptic_gym.assets").iterdir()
-            if f.name.startswith("suite-") and f.name.endswith(".json")
-        )
+        avail = list_suites()
         raise SuiteError(f"unknown suite {name!r}; available: {', '.join(avail) or 'none'}")
     return Path(str(res))
+
+
+def list_suites() -> list[str]:
+    """Names of the installed suites (``suite-*.json`` in ``haptic_gym.assets``), sorted."""
+    return sorted(
+        f.name[: -len(".json")]
+        for f in resources.files("haptic_gym.assets").iterdir()
+        if f.name.startswith("suite-") and f.name.endswith(".json")
+    )
 
 
 def load_suite(name: str = DEFAULT_SUITE, check_names: bool = True) -> Suite:

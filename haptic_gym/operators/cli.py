@@ -7,55 +7,103 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
+from pathlib import Path
+
+from haptic_gym.validation import (
+    MAX_RECORDED_SECONDS,
+    ConfigError,
+    arg_choice_list,
+    arg_float,
+    arg_int,
+    arg_name,
+    arg_out_dir,
+    arg_seeds,
+    check_float,
+    require_extra,
+)
+
+#: Largest ``--timesteps``, ``--n-envs``, ``--threads`` and ``--eval-episodes``.
+MAX_TIMESTEPS = 10**9
+MAX_ENVS = 64
+MAX_THREADS = 1024
+MAX_EVAL_EPISODES = 1000
+
+
+def _check_controllers(names: list[str]) -> None:
+    """Every controller name resolves (before any episode runs)."""
+    from haptic_gym.passivity import controller_class
+
+    for n in names:
+        controller_class(n)
+
+
+def _check_device(device: str | None) -> None:
+    from haptic_gym.scenarios import DEVICE_SETTINGS
+
+    if device is not None and device not in DEVICE_SETTINGS:
+        raise ConfigError(f"unknown device setting {device!r}; known: {', '.join(DEVICE_SETTINGS)}")
+
+
+def _weights(items: list[str]) -> dict[str, float]:
+    from haptic_gym.envs.haptic_wall import REWARD_TERMS
+
+    weights = {}
+    for item in items:
+        term, sep, val = item.partition("=")
+        term = term.strip()
+        if not sep:
+            raise ConfigError(f"--weight takes TERM=VALUE, got {item!r}")
+        if term not in REWARD_TERMS:
+            raise ConfigError(f"--weight: unknown reward term {term!r}; terms are {REWARD_TERMS}")
+        try:
+            num: object = float(val)
+        except ValueError:
+            num = val
+        weights[term] = check_float(f"--weight {term}", num)
+    return weights
 
 
 def _train(args: argparse.Namespace) -> int:
-    try:
-        from haptic_gym.operators.training import (
-            benchmark_training,
-            format_benchmark,
-            train_operator,
-        )
-    except ImportError as exc:  # pragma: no cover - needs the rl extra
-        print(f"haptic-gym train-operator: needs the rl extra ({exc})", file=sys.stderr)
-        return 2
+    require_extra("rl", "train-operator")
+    from haptic_gym.operators.training import (
+        benchmark_training,
+        format_benchmark,
+        train_operator,
+    )
+    from haptic_gym.validation import check_name
+
+    _check_controllers([args.against])
+    _check_device(args.device)
     if args.benchmark:
         rows = benchmark_training(timesteps=args.timesteps, against=args.against)
         print(format_benchmark(rows))
         return 0
     if args.out is None:
-        print("haptic-gym train-operator: error: --out is required", file=sys.stderr)
-        return 2
-    try:
-        weights = {}
-        for item in args.weight:
-            term, sep, val = item.partition("=")
-            if not sep:
-                raise ValueError(f"--weight takes TERM=VALUE, got {item!r}")
-            weights[term.strip()] = float(val)
-        res = train_operator(
-            args.against,
-            algo=args.algo,
-            mode=args.mode,
-            timesteps=args.timesteps,
-            seed=args.seed,
-            out=args.out,
-            name=args.name,
-            tensorboard=args.tensorboard,
-            device=args.device,
-            episode_seconds=args.episode_seconds,
-            reward_weights=weights or None,
-            n_envs=args.n_envs,
-            vec=args.vec,
-            threads=None if args.threads == 0 else args.threads,
-            eval_every=args.eval_every,
-            eval_episodes=args.eval_episodes,
-            progress=not args.no_progress,
-        )
-    except (ValueError, ImportError) as exc:
-        print(f"haptic-gym train-operator: error: {exc}", file=sys.stderr)
-        return 2
+        raise ConfigError("--out is required (the folder the agent is written to)")
+    weights = _weights(args.weight)
+    check_name(
+        "agent name (--name; default <mode>-<against>-<algo>-s<seed>)",
+        args.name or f"{args.mode}-{args.against}-{args.algo}-s{args.seed}",
+    )
+    res = train_operator(
+        args.against,
+        algo=args.algo,
+        mode=args.mode,
+        timesteps=args.timesteps,
+        seed=args.seed,
+        out=args.out,
+        name=args.name,
+        tensorboard=args.tensorboard,
+        device=args.device,
+        episode_seconds=args.episode_seconds,
+        reward_weights=weights or None,
+        n_envs=args.n_envs,
+        vec=args.vec,
+        threads=None if args.threads == 0 else args.threads,
+        eval_every=args.eval_every,
+        eval_episodes=args.eval_episodes,
+        progress=not args.no_progress,
+    )
     print(
         f"trained {res.card.get('name')}: {res.steps_per_s:.0f} env steps/s, "
         f"{res.wall_time_s:.0f} s; card {res.card_path}"
@@ -68,30 +116,32 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _eval(args: argparse.Namespace) -> int:
-    from haptic_gym.operators.trained import UnsafeCheckpointError, load_operator
+    from haptic_gym.operators.trained import load_operator
     from haptic_gym.operators.training import evaluate_operator, scenario_scores
     from haptic_gym.scenarios import AGENT_PREFIX, SCENARIOS
 
-    seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
-    pcs = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    seeds = args.seeds
+    pcs = args.controllers
+    _check_controllers(pcs)
+    _check_device(args.device)
     name = args.operator
     if name not in SCENARIOS and AGENT_PREFIX + name in SCENARIOS:
         name = AGENT_PREFIX + name
+    if name not in SCENARIOS and not Path(name).exists():
+        raise ConfigError(
+            f"unknown operator {name!r}: not a scenario, a shipped agent or an existing card "
+            f"or zip; scenarios: {', '.join(SCENARIOS)}"
+        )
+    if name not in SCENARIOS or name.startswith(AGENT_PREFIX):
+        require_extra("rl", "eval-operator of a trained agent or checkpoint")
     out = {}
-    try:
-        if name in SCENARIOS:  # a scripted scenario or a shipped agent: run_episode
-            for pc in pcs:
-                out[pc] = scenario_scores(name, pc, seeds, args.device, args.duration)
-        else:  # a file: a card .json (safe) or an SB3 .zip (needs --trust-checkpoint)
-            op = load_operator(name, trust=args.trust_checkpoint)
-            for pc in pcs:
-                out[pc] = evaluate_operator(op, pc, args.device or "equal", seeds, args.duration)
-    except UnsafeCheckpointError as exc:
-        print(f"haptic-gym eval-operator: refused: {exc}", file=sys.stderr)
-        return 2
-    except (ValueError, OSError) as exc:
-        print(f"haptic-gym eval-operator: error: {exc}", file=sys.stderr)
-        return 2
+    if name in SCENARIOS:  # a scripted scenario or a shipped agent: run_episode
+        for pc in pcs:
+            out[pc] = scenario_scores(name, pc, seeds, args.device, args.duration)
+    else:  # a file: a card .json (safe) or an SB3 .zip (needs --trust-checkpoint)
+        op = load_operator(name, trust=args.trust_checkpoint)
+        for pc in pcs:
+            out[pc] = evaluate_operator(op, pc, args.device or "equal", seeds, args.duration)
     if args.json:
         print(json.dumps({"operator": name, "seeds": seeds, "scores": out}, indent=2))
         return 0
@@ -116,14 +166,31 @@ def add_train_parser(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--against", required=True, help="passivity controller to train against")
     t.add_argument("--algo", default="ppo", choices=["ppo", "sac"])
     t.add_argument("--mode", default="adversarial", choices=["adversarial", "anisotropic"])
-    t.add_argument("--timesteps", type=int, default=100_000, help="env steps (4 ms each)")
-    t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--out", default=None, help="output directory")
-    t.add_argument("--name", default=None, help="agent name (default <mode>-<pc>-<algo>-s<seed>)")
+    t.add_argument(
+        "--timesteps",
+        type=arg_int(1, MAX_TIMESTEPS),
+        default=100_000,
+        help="env steps (4 ms each)",
+    )
+    t.add_argument("--seed", type=arg_int(0, 2**32 - 1), default=0)
+    t.add_argument("--out", type=arg_out_dir, default=None, help="output directory")
+    t.add_argument(
+        "--name",
+        type=arg_name,
+        default=None,
+        help="agent name: letters, digits, - and _ (default <mode>-<pc>-<algo>-s<seed>)",
+    )
     t.add_argument("--tensorboard", default=None, help="TensorBoard log directory")
     t.add_argument("--device", default="equal", help="device setting of the training env")
-    t.add_argument("--episode-seconds", type=float, default=2.0, help="episode length (s)")
-    t.add_argument("--n-envs", type=int, default=4, help="training envs (default 4)")
+    t.add_argument(
+        "--episode-seconds",
+        type=arg_float(0.0, MAX_RECORDED_SECONDS, lo_open=True, unit="s"),
+        default=2.0,
+        help="episode length (s)",
+    )
+    t.add_argument(
+        "--n-envs", type=arg_int(1, MAX_ENVS), default=4, help="training envs (default 4)"
+    )
     t.add_argument(
         "--weight",
         action="append",
@@ -132,9 +199,19 @@ def add_train_parser(sub: argparse._SubParsersAction) -> None:
         help="reward-term weight, e.g. --weight violation=2 (repeatable)",
     )
     t.add_argument("--vec", default="dummy", choices=["dummy", "subproc"])
-    t.add_argument("--threads", type=int, default=1, help="torch threads (0 = torch default)")
-    t.add_argument("--eval-every", type=int, default=None, help="env steps between evaluations")
-    t.add_argument("--eval-episodes", type=int, default=2)
+    t.add_argument(
+        "--threads",
+        type=arg_int(0, MAX_THREADS),
+        default=1,
+        help="torch threads (0 = torch default)",
+    )
+    t.add_argument(
+        "--eval-every",
+        type=arg_int(1, MAX_TIMESTEPS),
+        default=None,
+        help="env steps between evaluations",
+    )
+    t.add_argument("--eval-episodes", type=arg_int(1, MAX_EVAL_EPISODES), default=2)
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
     t.add_argument(
         "--benchmark",
@@ -152,12 +229,24 @@ def add_train_parser(sub: argparse._SubParsersAction) -> None:
         "refused without --trust-checkpoint).",
     )
     e.add_argument("operator", help="agent or scenario name, card .json, or SB3 .zip")
-    e.add_argument("--controllers", default="prioritized-box", help="comma-separated PCs")
+    e.add_argument(
+        "--controllers",
+        type=arg_choice_list(),
+        default="prioritized-box",
+        help="comma-separated PCs",
+    )
     e.add_argument(
         "--device", default=None, help="device setting (default: the scenario's, or equal)"
     )
-    e.add_argument("--duration", type=float, default=2.0, help="episode length (s)")
-    e.add_argument("--seeds", default="0,1,2", help="comma-separated seeds")
+    e.add_argument(
+        "--duration",
+        type=arg_float(0.0, MAX_RECORDED_SECONDS, lo_open=True, unit="s"),
+        default=2.0,
+        help=f"episode length (s), at most {MAX_RECORDED_SECONDS:g}",
+    )
+    e.add_argument(
+        "--seeds", type=arg_seeds, default="0,1,2", help="comma-separated seeds (integers >= 0)"
+    )
     e.add_argument("--json", action="store_true")
     e.add_argument(
         "--trust-checkpoint",

@@ -373,9 +373,9 @@ def _load_weights(weights: Path) -> Any:
         return torch.load(weights, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as exc:
         raise UnsafeCheckpointError(
-            f"{weights}: refused: the weights hold Python objects, not only tensors "
-            f"({_refusal_reason(exc)}); nothing in the file was run. Use only weights "
-            "written by export_agent"
+            f"{weights}: the weights hold Python objects, not only tensors "
+            f"({_refusal_reason(exc)}); not loaded, nothing in the file was run. Use only "
+            "weights written by export_agent"
         ) from None
     except (RuntimeError, EOFError, OSError, ValueError) as exc:
         raise ConfigError(
