@@ -213,7 +213,10 @@ def device_options(spec: DeviceOptions | str | Mapping[str, Any] | None = None) 
         if not over:
             return base
         over.setdefault("name", f"{base.name}+custom")
-        return replace(base, **over)
+        try:
+            return replace(base, **over)
+        except ValueError as exc:
+            raise ValueError(f"sensing option {exc}") from None
     raise ValueError(
         f"sensing must be a preset name {tuple(PRESETS)}, a mapping of options or "
         f"DeviceOptions, got {spec!r}"
