@@ -14,7 +14,6 @@ import numpy as np
 from haptic_gym.loop.trace import EXCESS_TOL, PULL_TOL
 
 
-
 def _ts(trace: Mapping) -> float:
     return float(trace.get("ts", 2e-4))
 

@@ -136,9 +136,7 @@ class HapticLoop:
             from haptic_gym.loop import kernel
 
             if not kernel.AVAILABLE:
-                raise ValueError(
-                    "tick='compiled' needs numba: pip install 'haptic-gym[fast]'"
-                )
+                raise ValueError("tick='compiled' needs numba: pip install 'haptic-gym[fast]'")
         self.options = device_options(sensing)
         self.device = device if device is not None else DeltaDevice()
         self.wall = wall if wall is not None else Wall()

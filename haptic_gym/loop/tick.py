@@ -40,6 +40,7 @@ The tick is the hot path: plain Python floats, memoryviews onto MuJoCo's arrays,
 attribute hoisted into locals once per call, no allocation of numpy arrays, and trace recording
 behind a single branch (free when off).
 """
+
 from __future__ import annotations
 
 import math
@@ -478,7 +479,5 @@ def run_python(loop: HapticLoop, n: int) -> tuple[RunStats, str]:
         loop.last_alpha = res.alpha
         loop.last_alpha_o = res.alpha_o
         loop.last_energy_after = res.energy + res.dissipated
-    stats = RunStats(
-        done, n_contact, n_viol, excess * ts, n_inv, dissipated, n_scaled, max_pen
-    )
+    stats = RunStats(done, n_contact, n_viol, excess * ts, n_inv, dissipated, n_scaled, max_pen)
     return stats, diverged

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from haptic_gym.validation import MAX_TRACE_TICKS
+
 __all__ = [
     "EXCESS_TOL",
     "MAX_TRACE_TICKS",
@@ -23,8 +25,6 @@ __all__ = [
 PULL_TOL = 1e-9
 #: Excess torque below this share of the limit is rounding, not a violation.
 EXCESS_TOL = 1e-9
-#: The longest trace one buffer holds: 1 h at 5 kHz (about 8 GB of float64 rows).
-MAX_TRACE_TICKS = 18_000_000
 
 #: Per-tick trace columns: (name, width, unit, meaning). "port" = the controller's coordinates
 #: (N·m and rad/s in the joint port, N and m/s in the Cartesian port).
@@ -93,7 +93,7 @@ class TraceBuffer:
         if not (isinstance(capacity, (int, np.integer)) and 1 <= capacity <= MAX_TRACE_TICKS):
             raise ValueError(
                 f"trace capacity must be a whole number of ticks in [1, {MAX_TRACE_TICKS}] "
-                f"(1 h at 5 kHz), got {capacity!r}"
+                f"({MAX_TRACE_TICKS // 5000} s at 5 kHz), got {capacity!r}"
             )
         if self.buf is None or self.buf.shape[0] < capacity:
             self.buf = np.zeros((int(capacity), TRACE_WIDTH))
