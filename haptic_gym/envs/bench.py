@@ -105,66 +105,105 @@ def drop_table(
     return "\n".join(lines)
 
 
-def _bare_rate(seconds: float, substeps: int) -> float:
-    dev = DeltaDevice()
-    dev.set_timestep(TS / substeps)
-    dev.set_integrator(DEFAULT_INTEGRATOR)
-    dev.assemble((0.0, 0.0, -0.165))
-    m, d = dev.model, dev.data
-    n = int(seconds * LOOP_RATE)
-    step = mujoco.mj_step
-    t0 = time.perf_counter()
-    for _ in range(n):
-        step(m, d, substeps)
-    return n / (time.perf_counter() - t0)
-
-
-def _loop_rate(controller: str, seconds: float, substeps: int, active: bool) -> tuple[float, int]:
+def _held_contact_loop(controller: str, tick: str, active: bool) -> HapticLoop:
     from haptic_gym.passivity import make_controller
 
-    loop = HapticLoop(
-        make_controller(controller, ts=TS),
-        wall=Wall(active=active),
-        substeps=substeps,
-    )
+    loop = HapticLoop(make_controller(controller, ts=TS), wall=Wall(active=active), tick=tick)
     # Held contact: the hand target 60 mm below the wall pushes the handle onto it (~18 N).
     loop.reset(position=(0.0, 0.0, -0.168), target=(0.0, 0.0, -0.23))
-    n = int(seconds * LOOP_RATE)
-    per = 20  # operator rate 250 Hz
-    contact = 0
-    t0 = time.perf_counter()
-    for _ in range(n // per):
-        contact += loop.run(per).contact_ticks
-    dt = time.perf_counter() - t0
-    return (n // per) * per / dt, contact
+    return loop
 
 
-def bench_env(seconds: float = 2.0, substeps: int = DEFAULT_SUBSTEPS, active: bool = True) -> str:
-    """Real-time factors of bare MuJoCo stepping and of the haptic loop per controller.
+def _timed_rows(seconds: float, controller: str, active: bool, repeats: int) -> dict[str, float]:
+    """Median ticks/s of each path, the paths interleaved so that they share the machine's
+    load; the first round is a warm-up (the compiled tick loads its cache there)."""
+    import gymnasium as gym
+    import numpy as np
 
-    Every row simulates ``seconds`` s of a held contact on the (by default active) wall at
-    5 kHz with ``substeps`` physics substeps per tick, in this process, one core.
+    from haptic_gym.envs import register_envs
+    from haptic_gym.loop import kernel
+
+    register_envs()
+    n = max(20, int(seconds * LOOP_RATE / repeats) // 20 * 20)
+    per = 20  # the env's default operator rate: 250 Hz
+    bare_dev = DeltaDevice()
+    bare_dev.set_timestep(TS / DEFAULT_SUBSTEPS)
+    bare_dev.set_integrator(DEFAULT_INTEGRATOR)
+    bare_dev.assemble((0.0, 0.0, -0.168))
+    m, d = bare_dev.model, bare_dev.data
+    loops = {"python tick": _held_contact_loop(controller, "python", active)}
+    if kernel.AVAILABLE:
+        loops["compiled tick"] = _held_contact_loop(controller, "compiled", active)
+    env = gym.make("HapticWall-v0", controller=controller, active_wall=active)
+    env.reset(seed=0)
+    # a fixed, pre-drawn action sequence: no action_space.sample() in the timed loop
+    actions = np.random.default_rng(0).uniform(-0.5, 0.5, (n // per, 3)).astype(np.float32)
+    step = mujoco.mj_step
+    rates: dict[str, list[float]] = {"bare": [], **{k: [] for k in loops}, "env": []}
+    for rep in range(repeats + 1):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            step(m, d, DEFAULT_SUBSTEPS)
+        rates["bare"].append(n / (time.perf_counter() - t0))
+        for name, loop in loops.items():
+            t0 = time.perf_counter()
+            for _ in range(n // per):
+                loop.run(per)
+            rates[name].append(n / (time.perf_counter() - t0))
+        t0 = time.perf_counter()
+        for a in actions:
+            _obs, _r, term, trunc, _info = env.step(a)
+            if term or trunc:
+                env.reset()
+        rates["env"].append(n / (time.perf_counter() - t0))
+        if rep == 0:
+            for v in rates.values():
+                v.clear()
+    env.close()
+    return {k: float(np.median(v)) for k, v in rates.items()}
+
+
+def bench_env(
+    seconds: float = 2.0,
+    controller: str = "prioritized-box",
+    active: bool = True,
+    repeats: int = 5,
+) -> str:
+    """Ticks/s of bare MuJoCo stepping, the compiled tick, the Python tick and the env.
+
+    All in this process, on one core, with the default physics (RK4, one step per tick):
+    bare ``mj_step`` from Python; :class:`HapticLoop` with the compiled and with the Python
+    tick (held contact on the wall, ``controller``); ``gym.make("HapticWall-v0")`` stepped with
+    a fixed, pre-drawn action sequence (observation, reward, info included). ``seconds`` of
+    simulated time per path, split into ``repeats`` interleaved rounds after a warm-up round;
+    each rate is the median over the rounds.
 
     Returns:
-        A Markdown table: ticks/s, real-time factor (× 5000 ticks/s), share of the bare rate,
-        µs per tick, and the share of ticks in contact.
+        A Markdown table: ticks/s, × real time (5000 ticks/s), share of bare stepping, µs/tick.
     """
-    bare = _bare_rate(seconds, substeps)
-    rows = [("bare mj_step (same substeps)", bare, None)]
-    for name in ("none", *CLOSED_FORM):
-        rate, contact = _loop_rate(name, seconds, substeps, active)
-        rows.append((f"loop + {name}", rate, contact / (seconds * LOOP_RATE)))
+    r = _timed_rows(seconds, controller, active, repeats)
+    bare = r["bare"]
+    names = {
+        "bare": f"bare mj_step ({DEFAULT_INTEGRATOR}×{DEFAULT_SUBSTEPS})",
+        "compiled tick": f"compiled tick + {controller}",
+        "python tick": f"Python tick + {controller}",
+        "env": f"gym.make('HapticWall-v0') + {controller}, fixed actions",
+    }
     lines = [
-        f"Env benchmark: {seconds:g} s simulated per row, 5 kHz loop, {substeps} substeps/tick, "
-        f"{'active' if active else 'passive'} wall, held contact, one process",
+        f"Env benchmark: {seconds:g} s simulated per row in {repeats} interleaved rounds "
+        f"(median), 5 kHz loop, {DEFAULT_INTEGRATOR}×{DEFAULT_SUBSTEPS}, "
+        f"{'active' if active else 'passive'} wall, one process",
         "",
-        "| run | ticks/s | × real time | share of bare | µs/tick | contact |",
-        "|---|---:|---:|---:|---:|---:|",
+        "| run | ticks/s | × real time | share of bare | µs/tick |",
+        "|---|---:|---:|---:|---:|",
     ]
-    for name, rate, contact in rows:
-        c = "" if contact is None else f"{contact:.0%}"
+    for key in ("bare", "compiled tick", "python tick", "env"):
+        if key not in r:
+            lines.append(f"| {names[key]} | (numba not installed) | | | |")
+            continue
+        rate = r[key]
         lines.append(
-            f"| {name} | {rate:,.0f} | {rate / LOOP_RATE:.1f} | {rate / bare:.0%} "
-            f"| {1e6 / rate:.1f} | {c} |"
+            f"| {names[key]} | {rate:,.0f} | {rate / LOOP_RATE:.1f} | {rate / bare:.0%} "
+            f"| {1e6 / rate:.1f} |"
         )
     return "\n".join(lines)

@@ -462,6 +462,7 @@ class HapticWallEnv(gym.Env):
         device.kin.ik(*self.start_position)  # raises KinematicsError when unreachable
         self.target_low = np.array([-0.06, -0.06, wall.height - 0.10])
         self.target_high = np.array([0.06, 0.06, -0.11])
+        self._target_box = (tuple(self.target_low.tolist()), tuple(self.target_high.tolist()))
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
         hi = np.array([0.5] * 3 + [20.0] * 3 + [500.0] * 3 + [0.5] * 3 + [1.0])
@@ -547,24 +548,36 @@ class HapticWallEnv(gym.Env):
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Hold the target velocity ``action · max_target_speed`` for one operator step."""
-        try:
-            a = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"action must be 3 numbers, got {action!r}") from exc
-        if a.shape != (3,):
-            raise ValueError(f"action must have shape (3,), got shape {a.shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"action must be finite, got {a.tolist()}")
+        if type(action) is np.ndarray and action.shape == (3,):
+            a0, a1, a2 = action.tolist()
+        else:
+            try:
+                arr = np.asarray(action, dtype=np.float64)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"action must be 3 numbers, got {action!r}") from exc
+            if arr.shape != (3,):
+                raise ValueError(f"action must have shape (3,), got shape {arr.shape}")
+            a0, a1, a2 = arr.tolist()
+        chk = a0 + a1 + a2
+        if chk - chk != 0.0:
+            raise ValueError(f"action must be finite, got {[a0, a1, a2]}")
         loop = self.loop
         if loop.diverged:
             raise RuntimeError("the episode diverged (terminated=True was returned); call reset()")
-        a = np.clip(a, -1.0, 1.0)
-        v = a * self.max_target_speed
-        tgt = np.array(loop.target)
-        end = np.clip(tgt + v * self.dt, self.target_low, self.target_high)
-        v_ok = (end - tgt) / self.dt
-        clipped = bool(np.any(np.abs(v_ok - v) > 1e-12))
-        loop.set_target_velocity(tuple(v_ok.tolist()))
+        # the target velocity, cut where the target would leave the workspace box (floats:
+        # this runs at the operator rate and numpy calls on 3-vectors cost microseconds each)
+        ms, dt = self.max_target_speed, self.dt
+        lo, hi = self._target_box
+        t = loop.target
+        v_ok = []
+        clipped = False
+        for j, aj in enumerate((a0, a1, a2)):
+            vj = min(max(aj, -1.0), 1.0) * ms
+            end = min(max(t[j] + vj * dt, lo[j]), hi[j])
+            vk = (end - t[j]) / dt
+            clipped = clipped or abs(vk - vj) > 1e-12
+            v_ok.append(vk)
+        loop.set_target_velocity(v_ok)
         q0 = loop.encoder_angles
         run = loop.run(self.ticks_per_step)
         self._steps += 1
@@ -572,7 +585,9 @@ class HapticWallEnv(gym.Env):
         diverged = loop.diverged
 
         f_hand = self._hand_force()
-        fmag = float(np.linalg.norm(f_hand)) if np.all(np.isfinite(f_hand)) else 0.0
+        fmag = math.sqrt(f_hand[0] ** 2 + f_hand[1] ** 2 + f_hand[2] ** 2)
+        if not math.isfinite(fmag):
+            fmag = 0.0
         obs = self._observation()
         terms = self._reward_terms(q0, run, n, fmag, obs)
         reward = 0
@@ -679,15 +694,12 @@ class HapticWallEnv(gym.Env):
 
     # ------------------------------------------------------------------ helpers
     def _observation(self) -> np.ndarray:
+        """The observation from what the loop's last tick perceived (no re-derivation)."""
         loop = self.loop
-        x, xdot, f = loop.device_state()
-        obs = np.empty(13)
-        obs[0:3] = x
-        obs[3:6] = xdot
-        obs[6:9] = f
-        obs[9:12] = loop.target
-        obs[12] = 1.0 if loop.last_penetration > 0.0 else 0.0
-        if not np.all(np.isfinite(obs)):
+        contact = 1.0 if loop.last_penetration > 0.0 else 0.0
+        obs = np.array((*loop.last_x, *loop.last_xdot, *loop.last_force, *loop.target, contact))
+        total = float(obs.sum())
+        if total - total != 0.0:
             return self._last_obs.copy()
         np.clip(obs, self._obs_low, self._obs_high, out=obs)
         self._last_obs = obs
@@ -695,13 +707,17 @@ class HapticWallEnv(gym.Env):
 
     def _hand_force(self) -> np.ndarray:
         """Force of the hand on the handle (N) from MuJoCo's true handle state."""
-        dev, loop = self.loop.device, self.loop
-        d = dev.data
-        x = np.array(dev.home) + d.qpos[list(dev.qadr_slide)]
-        xdot = d.qvel[list(dev.dadr_slide)]
-        h = loop.hand
-        return h.stiffness * (np.array(loop.target) - x) + h.damping * (
-            np.array(loop.target_velocity) - xdot
+        loop = self.loop
+        dev = loop.device
+        qpos, qvel = dev.data.qpos, dev.data.qvel
+        k, b = loop.hand.stiffness, loop.hand.damping
+        t, tv, home = loop.target, loop.target_velocity, dev.home
+        return np.array(
+            [
+                k * (t[j] - (home[j] + float(qpos[dev.qadr_slide[j]])))
+                + b * (tv[j] - float(qvel[dev.dadr_slide[j]]))
+                for j in range(3)
+            ]
         )
 
     # ------------------------------------------------------------------ rendering

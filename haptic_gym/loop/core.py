@@ -20,7 +20,7 @@ import mujoco
 import numpy as np
 
 from haptic_gym.device.actuators import Actuators
-from haptic_gym.device.kinematics import fk_jac, inv3
+from haptic_gym.device.kinematics import fk_jac
 from haptic_gym.device.model import INTEGRATORS, DeltaDevice
 from haptic_gym.device.options import DeviceOptions, device_options
 from haptic_gym.loop.trace import TRACE_FIELDS, TraceBuffer
@@ -102,9 +102,12 @@ class HapticLoop:
         energy_true: True port energy so far (J).
         target: Hand target (m).
         last_stats: The :class:`RunStats` of the last :meth:`run`.
-        last_x, last_penetration, last_tau_cmd, last_alpha, last_alpha_o,
-        last_energy_after: The last tick's handle position (m), penetration (m), commanded
-            torque (N·m), dampings and observer energy after the PC (J).
+        last_x, last_xdot, last_force: What the operator perceives after the last run: the
+            handle position (m, FK of the encoders), velocity (m/s, ``J·q̇``) and the rendered
+            force (N, ``J⁻ᵀ τ_applied``).
+        last_penetration, last_tau_cmd, last_alpha, last_alpha_o, last_energy_after: The last
+            tick's penetration (m), commanded torque (N·m), dampings and observer energy after
+            the PC (J).
     """
 
     def __init__(
@@ -230,6 +233,8 @@ class HapticLoop:
         self.last_alpha_o = 0.0
         self.last_energy_after = 0.0
         self.last_x = self._x_prev
+        self.last_xdot = (0.0, 0.0, 0.0)
+        self.last_force = (0.0, 0.0, 0.0)
         self.last_penetration = self.wall.height - r[2]
         self.last_stats = RunStats(0, 0, 0, 0.0, 0, 0.0, 0, -math.inf)
         self.target = tgt
@@ -329,12 +334,17 @@ class HapticLoop:
         if self.diverged or n <= 0:
             self.last_stats = RunStats(0, 0, 0, 0.0, 0, 0.0, 0, -math.inf)
             return self.last_stats
-        if self.tick_kind == "compiled":
-            from haptic_gym.loop.kernel import CompiledTick
+        spec = None
+        if self.tick_mode != "python":
+            from haptic_gym.loop import kernel
 
+            spec = kernel.kernel_spec(self.pc) if kernel.AVAILABLE else None
+            if spec is None and self.tick_mode == "compiled":
+                self.tick_kind  # noqa: B018 - raises the error that names the PC
+        if spec is not None:
             if self._compiled is None:
-                self._compiled = CompiledTick(self)
-            stats, diverged = self._compiled.run(n)
+                self._compiled = kernel.CompiledTick(self)
+            stats, diverged = self._compiled.run(n, spec)
         else:
             from haptic_gym.loop.tick import run_python
 
@@ -359,21 +369,8 @@ class HapticLoop:
     def device_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Handle position (m) and velocity (m/s) from encoders + FK, rendered force (N).
 
-        The velocity is ``J·q̇`` with the loop's velocity estimate; the rendered force is
-        ``J⁻ᵀ τ_applied`` with the torques held over the last tick. Computed on demand (at the
-        operator rate), not in the tick.
+        As the last tick read them: the position is the FK of the encoder angles, the velocity
+        ``J·q̇`` with the loop's velocity estimate, the force ``J⁻ᵀ τ_applied`` with the torques
+        applied over the last tick (computed once at the end of each :meth:`run`).
         """
-        q = self._q_enc
-        r = fk_jac(q[0], q[1], q[2], self.device.kin.consts)
-        if not math.isfinite(r[0]):
-            nan3 = np.full(3, np.nan)
-            return nan3, nan3.copy(), nan3.copy()
-        a = r[3:12]
-        b = r[12:15]
-        inv = inv3(*a)
-        w = self._vel
-        xdot = [sum(inv[3 * i + j] * b[j] * w[j] for j in range(3)) for i in range(3)]
-        h = self._tau_held
-        u = [h[i] / b[i] for i in range(3)]
-        f = [sum(a[3 * i + j] * u[i] for i in range(3)) for j in range(3)]
-        return np.array(r[:3]), np.array(xdot), np.array(f)
+        return np.array(self.last_x), np.array(self.last_xdot), np.array(self.last_force)

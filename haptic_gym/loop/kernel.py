@@ -75,7 +75,9 @@ S_K = 28  # 3 last commanded torque
 S_PEN = 31
 S_ALPHA, S_ALPHA_O, S_E_AFTER = 32, 33, 34
 S_TN = 35  # trace rows written
-ST_SIZE = 36
+S_XDOT = 36  # 3 handle velocity J·q̇ after the run (m/s)
+S_F = 39  # 3 rendered force J⁻ᵀ τ_applied after the run (N)
+ST_SIZE = 42
 # ---------------------------------------------------------------- acc layout
 A_DONE, A_CONTACT, A_VIOL, A_INV, A_SCALED = 0, 1, 2, 3, 4
 A_EXCESS, A_DISS, A_MAXPEN, A_DIVERGED, A_OVERFLOW = 5, 6, 7, 8, 9
@@ -116,6 +118,9 @@ else:  # pragma: no cover - the loop does not call the kernel without numba
 
     def _njit(f):
         return f
+
+
+kernel_spec = _pck.kernel_spec
 
 
 def supports(pc: object) -> bool:
@@ -252,6 +257,8 @@ def _tick_loop(
     xd = yd = zd = 0.0
     r0 = r1 = r2 = 0.0
     u0 = u1 = u2 = 0.0
+    a00 = a01 = a02 = a10 = a11 = a12 = a20 = a21 = a22 = 0.0
+    b0 = b1 = b2 = 1.0
     if not cart:
         fmax[0] = lim0
         fmax[1] = lim1
@@ -581,6 +588,17 @@ def _tick_loop(
             step(m_addr, d_addr)
         tick += 1.0
         done += 1
+    if done and diverged == 0:
+        iv = _inv3(a00, a01, a02, a10, a11, a12, a20, a21, a22)
+        st[S_XDOT] = (iv[0] * b0) * w0 + (iv[1] * b1) * w1 + (iv[2] * b2) * w2
+        st[S_XDOT + 1] = (iv[3] * b0) * w0 + (iv[4] * b1) * w1 + (iv[5] * b2) * w2
+        st[S_XDOT + 2] = (iv[6] * b0) * w0 + (iv[7] * b1) * w1 + (iv[8] * b2) * w2
+        u0 = h0 / b0
+        u1 = h1 / b1
+        u2 = h2 / b2
+        st[S_F] = a00 * u0 + a10 * u1 + a20 * u2
+        st[S_F + 1] = a01 * u0 + a11 * u1 + a21 * u2
+        st[S_F + 2] = a02 * u0 + a12 * u1 + a22 * u2
     st[S_P] = p0
     st[S_P + 1] = p1
     st[S_P + 2] = p2
@@ -685,14 +703,15 @@ class CompiledTick:
         self.m_addr = dev.model._address
         self.d_addr = dev.data._address
 
-    def run(self, n: int):
-        """Run ``n`` ticks; returns ``(RunStats, divergence reason or "")``."""
+    def run(self, n: int, spec: tuple[int, np.ndarray, np.ndarray]):
+        """Run ``n`` ticks with the PC's kernel ``spec`` (:func:`kernel_spec` of the loop's PC).
+
+        Returns:
+            ``(RunStats, divergence reason or "")``.
+        """
         from haptic_gym.loop.core import RunStats
 
         loop = self.loop
-        spec = _pck.kernel_spec(loop.pc)
-        if spec is None:  # pragma: no cover - the loop checks supports() first
-            raise ValueError("this PC has no compiled kernel")
         pc_id, pc_params, pc_state = spec
         st, dev = self.st, loop.device
         st[S_P : S_P + 3] = loop._q_true
@@ -773,6 +792,9 @@ class CompiledTick:
         out = self.pc_out
         if done:
             loop.last_x = loop._x_prev
+            if not acc[A_DIVERGED]:
+                loop.last_xdot = (float(st[S_XDOT]), float(st[S_XDOT + 1]), float(st[S_XDOT + 2]))
+                loop.last_force = (float(st[S_F]), float(st[S_F + 1]), float(st[S_F + 2]))
             loop.last_alpha = float(out[5])
             loop.last_alpha_o = float(out[6])
             loop.last_energy_after = float(out[3] + out[4])

@@ -479,5 +479,23 @@ def run_python(loop: HapticLoop, n: int) -> tuple[RunStats, str]:
         loop.last_alpha = res.alpha
         loop.last_alpha_o = res.alpha_o
         loop.last_energy_after = res.energy + res.dissipated
+        if not diverged:
+            # what the operator perceives after the run: J·q̇ and J⁻ᵀ τ_applied at the last read
+            i00, i01, i02, i10, i11, i12, i20, i21, i22 = inv3(
+                a00, a01, a02, a10, a11, a12, a20, a21, a22
+            )
+            loop.last_xdot = (
+                (i00 * b0) * w0 + (i01 * b1) * w1 + (i02 * b2) * w2,
+                (i10 * b0) * w0 + (i11 * b1) * w1 + (i12 * b2) * w2,
+                (i20 * b0) * w0 + (i21 * b1) * w1 + (i22 * b2) * w2,
+            )
+            u0 = h0 / b0
+            u1 = h1 / b1
+            u2 = h2 / b2
+            loop.last_force = (
+                a00 * u0 + a10 * u1 + a20 * u2,
+                a01 * u0 + a11 * u1 + a21 * u2,
+                a02 * u0 + a12 * u1 + a22 * u2,
+            )
     stats = RunStats(done, n_contact, n_viol, excess * ts, n_inv, dissipated, n_scaled, max_pen)
     return stats, diverged
