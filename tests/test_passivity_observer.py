@@ -98,7 +98,13 @@ def test_observer_forms_on_a_known_sequence():
 
 @pytest.mark.parametrize("name", ["tdpa", "prioritized-box", "norm-limited"])
 def test_step_equals_observer_plus_dissipate(name):
-    """step() is exactly the observer followed by the pure dissipate()."""
+    """step() is the observer followed by the pure dissipate().
+
+    The two sides compute the same sums by different arithmetic paths (step's scalar fast path
+    for n=3, the observer's np.dot): they may round differently in the last bit (they do under
+    numpy 2.4.6), so they agree to a relative 1e-12, with an absolute floor (1e-15 J, 1e-12 N)
+    for values near zero. A wrong term would be off by ~TS·|f·v| ~ 1e-4 J, far outside it.
+    """
     rng = np.random.default_rng(3)
     pc = make_controller(name, ts=TS)
     ref = make_controller(name, ts=TS)
@@ -110,6 +116,7 @@ def test_step_equals_observer_plus_dissipate(name):
         r = pc.step(f, v, m)
         e = obs.charge(obs.work(f, v, None, held))
         expect = ref.dissipate(f, v, e, m)
-        np.testing.assert_array_equal(r.f_cmd, expect.f_cmd)
-        assert r.energy == e and r.dissipated == expect.dissipated
+        np.testing.assert_allclose(r.f_cmd, expect.f_cmd, rtol=1e-12, atol=1e-12)
+        assert r.energy == pytest.approx(e, rel=1e-12, abs=1e-15)
+        assert r.dissipated == pytest.approx(expect.dissipated, rel=1e-12, abs=1e-15)
         held = expect.f_cmd
