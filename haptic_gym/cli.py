@@ -27,19 +27,19 @@ def _run(args: argparse.Namespace) -> int:
     import json
 
     from haptic_gym.metrics import summarize
-    from haptic_gym.scenarios import run_scenario
+    from haptic_gym.provenance import environment, loop_physics
+    from haptic_gym.scenarios import make_scenario_env, rollout
 
     try:
-        trace, info = run_scenario(
+        env, op = make_scenario_env(
             args.controller,
             args.scenario,
-            seed=args.seed,
             device=args.device,
             duration=args.duration,
             observer=args.observer,
-            progress=not args.json,
             port=args.port,
         )
+        trace, info = rollout(env, op, args.seed, progress=not args.json, label=args.scenario)
     except ValueError as exc:
         print(f"haptic-gym run: error: {exc}", file=sys.stderr)
         return 2
@@ -53,6 +53,7 @@ def _run(args: argparse.Namespace) -> int:
                     "scenario": args.scenario,
                     "seed": args.seed,
                     "metrics": m,
+                    "environment": environment(physics=loop_physics(env.loop)),
                 },
                 indent=2,
             )

@@ -189,20 +189,34 @@ def loop_physics(loop: Any) -> dict[str, Any]:
 
 
 def summary_line(env: Mapping[str, Any]) -> str:
-    """One line for a report header: code, Python, versions, physics, and whether they are the
-    lock's (a report made under other versions says so first)."""
+    """One sentence for a report header: code, Python, platform, versions, whether they are the
+    lock's, and the physics settings when recorded."""
     commit = env.get("git_commit")
     code = f"haptic_gym {env.get('haptic_gym', '?')}"
     if commit:
         code += f" (git {commit[:10]}{', modified' if env.get('git_dirty') else ''})"
     pkgs = ", ".join(f"{k} {v}" for k, v in env.get("packages", {}).items())
     line = f"{code}, Python {env.get('python', '?')} on {env.get('platform', '?')}; {pkgs}"
+    diffs = env.get("lock_differences") or []
+    line += f" ({'NOT ' if diffs else ''}the versions of {LOCK_FILE})"
     if env.get("physics"):
         line += "; physics: " + ", ".join(f"{k} {v}" for k, v in env["physics"].items())
+    return line + "."
+
+
+def lock_warning(env: Mapping[str, Any]) -> str:
+    """The warning a report opens with when made under other versions than the lock's, or ''.
+
+    Example: ``**Not the locked versions** (requirements/lock.txt): mujoco 4.1.0 (lock 4.0.1).
+    Numbers may differ from the published ones.``
+    """
     diffs = env.get("lock_differences") or []
-    if diffs:
-        return f"**Not the locked versions** ({LOCK_FILE}): {'; '.join(diffs)}. {line}."
-    return f"Locked versions ({LOCK_FILE}). {line}."
+    if not diffs:
+        return ""
+    return (
+        f"**Not the locked versions** ({LOCK_FILE}): {'; '.join(diffs)}. "
+        "Numbers may differ from the published ones."
+    )
 
 
 def write_lock_json(lock_path: str | Path, out: str | Path) -> dict[str, Any]:

@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("stable_baselines3")
+pytest.importorskip("stable_baselines3", reason="SB3 not installed (pip install 'haptic-gym[rl]')")
+pytest.importorskip("torch", reason="torch not installed (pip install 'haptic-gym[rl]')")
 import torch
 
 from haptic_gym.operators import Operator
@@ -83,6 +84,10 @@ def test_tiny_training_end_to_end(tiny) -> None:
     assert card["env"]["reward_mode"] == "adversarial"
     assert card["training"]["timesteps"] == 1024 and card["training"]["seed"] == 5
     assert {"torch", "stable_baselines3", "gymnasium", "mujoco"} <= set(card["versions"])
+    env = card["environment"]
+    assert env["packages"]["torch"] == card["versions"]["torch"]
+    assert env["physics"]["integrator"].startswith("mjtIntegrator.mjINT_")
+    assert env["physics"]["substeps"] >= 1
     evals = [e["timesteps"] for e in card["evaluations"]]
     assert evals == [512, 1024]  # periodic evaluation, plus none duplicated at the end
     s = card["scores"]["norm-limited"]

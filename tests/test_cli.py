@@ -15,6 +15,10 @@ def test_run_prints_json_metrics_and_writes_a_figure(tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["controller"] == "prioritized-box" and out["metrics"]["violation_share"] == 0.0
     assert out["metrics"]["diverged"] == 0.0
+    env = out["environment"]  # where the numbers came from, physics included
+    assert env["packages"]["mujoco"] and isinstance(env["lock_differences"], list)
+    assert env["physics"]["integrator"].startswith("mjtIntegrator.mjINT_")
+    assert env["physics"]["substeps"] >= 1
     assert fig.stat().st_size > 10_000
 
 

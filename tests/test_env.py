@@ -38,6 +38,9 @@ def test_gymnasium_check_env_unwrapped_and_wrapped() -> None:
 
 
 def test_sb3_check_env_unwrapped_and_wrapped() -> None:
+    pytest.importorskip(
+        "stable_baselines3", reason="stable-baselines3 not installed (pip install 'haptic-gym[rl]')"
+    )
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
     _check_no_warnings(sb3_check_env, HapticWallEnv(episode_seconds=0.2))

@@ -325,6 +325,33 @@ def test_reports_markdown_csv_json_and_figures(tmp_path):
     assert paths["fig_metrics"].read_bytes()[:4] == b"\x89PNG"
 
 
+@pytest.mark.parametrize("diffs", [[], ["mujoco 4.1.0 (lock 4.0.1)"]])
+def test_results_and_reports_record_the_environment(tmp_path, monkeypatch, diffs):
+    """Every record and report names where it ran; a report made under versions other than the
+    lock's says so first."""
+    from haptic_gym import provenance
+
+    monkeypatch.setattr(provenance, "lock_differences", lambda: list(diffs))
+    suite = write_suite(tmp_path, CELLS[:1], seeds=(0,))
+    res = run_leaderboard(["tdpa"], str(suite), out=tmp_path, jobs=0, episode_fn=FAKE,
+                          progress=False)  # fmt: skip
+    stored = ResultsStore(tmp_path / RESULTS_FILE).load()
+    assert stored and all(r["environment"]["lock_differences"] == diffs for r in stored)
+    assert stored[0]["environment"]["packages"]["numpy"] == np.__version__
+    paths = write_reports(res.scores(), tmp_path, figures=False)
+    md = paths["md"].read_text(encoding="utf-8").splitlines()
+    data = json.loads(paths["json"].read_text())
+    assert data["environment"]["lock_differences"] == diffs
+    assert data["environment"]["packages"] == stored[0]["environment"]["packages"]
+    if diffs:
+        assert md[2].startswith("> **Not the locked versions**") and diffs[0] in md[2]
+        assert "(NOT the versions of requirements/lock.txt)" in md[4]
+    else:
+        assert not any("Not the locked" in line for line in md)
+        assert md[2].startswith("Suite `suite-test`")
+        assert "(the versions of requirements/lock.txt)" in md[2]
+
+
 # ----------------------------------------------------------------------------- ray
 def test_ray_backend_gives_the_same_numbers_as_local(tmp_path):
     pytest.importorskip("ray", reason="Ray not installed (pip install 'haptic-gym[ray]')")
@@ -354,7 +381,7 @@ def test_example_controller_by_import_path_is_ranked(tmp_path, monkeypatch):
 
 
 @pytest.mark.slow
-def test_installed_example_plugin_appears_in_the_table(tmp_path):
+def test_installed_example_plugin_appears_in_the_table(tmp_path, build_backend):
     pip = [sys.executable, "-m", "pip", "-q"]
     subprocess.run([*pip, "install", "--no-deps", "--no-build-isolation", "-e",
                     str(EXAMPLE_SRC.parent)], check=True)  # fmt: skip

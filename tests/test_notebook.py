@@ -6,10 +6,12 @@ from pathlib import Path
 import pytest
 
 NB = Path(__file__).resolve().parents[1] / "notebooks" / "paper_experiments.ipynb"
+#: The notebook tools are in the dev extra only.
+DEV_EXTRA = "not installed (pip install 'haptic-gym[dev]')"
 
 
 def test_notebook_is_stored_without_outputs():
-    nbformat = pytest.importorskip("nbformat")
+    nbformat = pytest.importorskip("nbformat", reason=f"nbformat {DEV_EXTRA}")
     nb = nbformat.read(NB, as_version=4)
     for cell in nb.cells:
         if cell.cell_type == "code":
@@ -17,8 +19,9 @@ def test_notebook_is_stored_without_outputs():
 
 
 def test_notebook_runs(tmp_path, monkeypatch):
-    nbformat = pytest.importorskip("nbformat")
-    nbclient = pytest.importorskip("nbclient")
+    nbformat = pytest.importorskip("nbformat", reason=f"nbformat {DEV_EXTRA}")
+    nbclient = pytest.importorskip("nbclient", reason=f"nbclient {DEV_EXTRA}")
+    pytest.importorskip("ipykernel", reason=f"ipykernel (the python3 kernel) {DEV_EXTRA}")
     monkeypatch.setenv("HAPTIC_GYM_NB_QUICK", "1")
     monkeypatch.setenv("MPLBACKEND", "Agg")
     nb = nbformat.read(NB, as_version=4)

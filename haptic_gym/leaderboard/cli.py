@@ -27,6 +27,7 @@ def run_cli(args: argparse.Namespace) -> int:
     """
     from haptic_gym.leaderboard.report import (
         header_line,
+        lock_note,
         markdown_table,
         problems_markdown,
         write_reports,
@@ -69,6 +70,8 @@ def run_cli(args: argparse.Namespace) -> int:
         "python": res.versions.get("python", "?"),
         "scipy": res.versions.get("scipy", "?"),
     }
+    if lock_note(scores):
+        print(lock_note(scores))
     print(header_line(scores))
     print()
     print(markdown_table(scores))

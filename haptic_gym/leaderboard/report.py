@@ -2,7 +2,9 @@
 
 Files written to the output folder by :func:`write_reports`:
 
-* ``leaderboard.md``: the ranking table, the composite score per cell, broken entries, versions;
+* ``leaderboard.md``: the ranking table, the composite score per cell, broken entries; its
+  header names the suite, the code (git commit), Python, platform and library versions, and
+  opens with a warning when the versions are not the lock's (:mod:`haptic_gym.provenance`);
 * ``leaderboard.csv``: one row per (controller, cell or ``ALL``, metric): mean, CI low, CI high,
   number of seeds;
 * ``leaderboard.json``: everything, machine-readable (``null`` for undefined numbers);
@@ -21,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from haptic_gym.leaderboard.scoring import Scores, Stat
+from haptic_gym.provenance import lock_warning, summary_line
 
 #: Columns of the ranking table: (metric, header, factor to the displayed unit).
 COLUMNS: tuple[tuple[str, str, float], ...] = (
@@ -53,17 +56,29 @@ def format_stat(s: Stat | None, factor: float = 1.0) -> str:
 
 
 def header_line(scores: Scores) -> str:
-    """One line naming the suite, the seeds and the versions."""
-    v = scores.versions
+    """One line naming the suite, the seeds, the code and the versions (from the run's
+    environment; from the records' versions if it was not recorded)."""
     suite = scores.suite
     n_seeds = max((len(e["seeds"]) for e in suite.get("entries", [])), default=0)
     n_cells = len(suite.get("entries", []))
-    return (
+    head = (
         f"Suite `{suite['suite']}` (version {suite.get('version')}): {n_cells} cells × "
-        f"{n_seeds} seed{'s' * (n_seeds != 1)}; haptic_gym {v.get('haptic_gym', '?')}, "
-        f"MuJoCo {v.get('mujoco', '?')}, numpy {v.get('numpy', '?')}. "
-        "Mean over cells [95 % bootstrap CI across seeds]."
+        f"{n_seeds} seed{'s' * (n_seeds != 1)}; mean over cells [95 % bootstrap CI across "
+        "seeds]."
     )
+    if scores.environment:
+        return f"{head} {summary_line(scores.environment)}"
+    v = scores.versions
+    return (
+        f"{head} haptic_gym {v.get('haptic_gym', '?')}, MuJoCo {v.get('mujoco', '?')}, "
+        f"numpy {v.get('numpy', '?')} (environment not recorded)."
+    )
+
+
+def lock_note(scores: Scores) -> str:
+    """The warning a report opens with when it was made under versions other than the lock's
+    ('' when they are the lock's or unknown)."""
+    return lock_warning(scores.environment) if scores.environment else ""
 
 
 def markdown_table(scores: Scores) -> str:
@@ -139,9 +154,10 @@ def markdown_report(
     scores: Scores, entry_errors: Mapping[str, str] | None = None, run: Mapping | None = None
 ) -> str:
     """The full ``leaderboard.md``."""
-    parts = [
-        f"# Leaderboard: {scores.suite['suite']}",
-        "",
+    parts = [f"# Leaderboard: {scores.suite['suite']}", ""]
+    if lock_note(scores):
+        parts += [f"> {lock_note(scores)}", ""]
+    parts += [
         header_line(scores),
         "",
         markdown_table(scores),
@@ -182,6 +198,7 @@ def scores_json(
     return {
         "suite": scores.suite,
         "versions": scores.versions,
+        "environment": scores.environment,
         "ranking_keys": scores.ranking_keys,
         "ranking": [row(r) for r in scores.ranking],
         "cells": {

@@ -2,8 +2,10 @@
 
 Every finished episode becomes one line of ``<out>/results.jsonl``: the episode's key
 (suite, controller, scenario, device, seed, duration), its metrics or its error, the versions it
-ran with, and a CRC-32 of the line's content. The file is flushed and fsynced after every line,
-so a killed run loses at most the episodes that were still running. On start the file is read
+ran with, the worker's :func:`haptic_gym.provenance.environment` (platform, library versions,
+git commit, differences from the lock), and a CRC-32 of the line's content. The file is flushed
+and fsynced after every line, so a killed run loses at most the episodes that were still
+running. On start the file is read
 back: a line that is not valid JSON, lacks a field or fails its CRC (a partial last line, for
 instance) is dropped, the file is rewritten without it, and its episode is run again. A record
 is reused only if it was produced with the same haptic_gym, MuJoCo and numpy versions; records
@@ -47,6 +49,7 @@ from pathlib import Path
 from typing import Any
 
 from haptic_gym.leaderboard.suite import DEFAULT_SUITE, Episode, Suite, load_suite
+from haptic_gym.provenance import environment, package_version
 
 #: Default output folder of ``haptic-gym leaderboard`` (relative to the working directory).
 DEFAULT_OUT = Path("haptic_gym_out") / "leaderboard"
@@ -102,10 +105,7 @@ def package_versions(episode_fn: str | EpisodeFn | None = None) -> dict[str, str
 
     out = {"haptic_gym": str(haptic_gym.__version__), "source": source_digest()}
     for dist in ("mujoco", "numpy", "scipy"):
-        try:
-            out[dist] = metadata.version(dist)
-        except metadata.PackageNotFoundError:
-            out[dist] = "missing"
+        out[dist] = package_version(dist) or "missing"
     out["python"] = ".".join(map(str, sys.version_info[:3]))
     out["episode_fn"] = episode_fn_spec(episode_fn)
     return out
@@ -161,7 +161,9 @@ def run_one(episode: Mapping[str, Any], episode_fn: str | EpisodeFn | None = Non
     Returns:
         The record: the key fields, ``metrics`` (non-finite values as ``None``) or ``None``,
         ``error`` (``"Type: message"``) and ``traceback`` or ``None``, ``versions``,
-        ``wall_time_s`` (s) and ``finished`` (UTC, ISO 8601).
+        ``environment`` (:func:`haptic_gym.provenance.environment`, no physics: the episode's
+        env is built inside the episode function), ``wall_time_s`` (s) and ``finished`` (UTC,
+        ISO 8601).
     """
     ep = Episode.from_dict(episode)
     t0 = time.perf_counter()
@@ -187,6 +189,7 @@ def run_one(episode: Mapping[str, Any], episode_fn: str | EpisodeFn | None = Non
         "error": error,
         "traceback": tb,
         "versions": package_versions(episode_fn),
+        "environment": environment(),
         "wall_time_s": time.perf_counter() - t0,
         "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
     }
@@ -377,6 +380,7 @@ def _crash_record(ep: Mapping[str, Any], msg: str) -> dict[str, Any]:
         "error": msg,
         "traceback": None,
         "versions": package_versions(),
+        "environment": environment(),
         "wall_time_s": 0.0,
         "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "transient": True,  # not stored: the next run tries again
@@ -454,6 +458,7 @@ class RunResult:
         repaired: Bad lines dropped from the results file.
         wall_time_s: Duration of the run (s).
         versions: :func:`package_versions` of this run.
+        environment: :func:`haptic_gym.provenance.environment` of the process that ran it.
         backend: ``"local"`` or ``"ray"``.
         jobs: Worker processes used (0: in-process).
     """
@@ -469,6 +474,7 @@ class RunResult:
     repaired: int = 0
     wall_time_s: float = 0.0
     versions: dict[str, str] = field(default_factory=dict)
+    environment: dict[str, Any] = field(default_factory=dict)
     backend: str = "local"
     jobs: int = 0
 
@@ -482,6 +488,7 @@ class RunResult:
             self.controllers,
             self.controller_errors,
             self.versions,
+            self.environment,
         )
 
 
@@ -604,6 +611,7 @@ def run_leaderboard(
         repaired=store.repaired,
         wall_time_s=time.perf_counter() - t0,
         versions=versions,
+        environment=environment(),
         backend=backend,
         jobs=jobs,
     )

@@ -308,6 +308,7 @@ class Scores:
             raised (``kind="error"``), diverged (``"diverged"``) or is missing (``"missing"``).
         controller_errors: ``{controller: message}`` for controllers that could not be run.
         ranking_keys: The ranking keys used.
+        environment: :func:`haptic_gym.provenance.environment` of the run (empty if unknown).
     """
 
     suite: dict[str, Any]
@@ -317,6 +318,7 @@ class Scores:
     errors: list[dict[str, Any]]
     controller_errors: dict[str, str] = field(default_factory=dict)
     ranking_keys: list[dict[str, Any]] = field(default_factory=list)
+    environment: dict[str, Any] = field(default_factory=dict)
 
     def table_numbers(self) -> list[tuple[str, str, float]]:
         """Every scored number as ``(controller, what, value)``, for comparing runs."""
@@ -364,6 +366,7 @@ def score(
     controllers: Sequence[str],
     controller_errors: Mapping[str, str] | None = None,
     versions: Mapping[str, str] | None = None,
+    environment: Mapping[str, Any] | None = None,
 ) -> Scores:
     """Score finished episodes.
 
@@ -375,6 +378,7 @@ def score(
         controllers: Controllers to rank (those in ``controller_errors`` are listed apart).
         controller_errors: Controllers that could not be resolved, with the reason.
         versions: Versions to report.
+        environment: Where the episodes ran (:func:`haptic_gym.provenance.environment`).
 
     Returns:
         The :class:`Scores`.
@@ -472,4 +476,5 @@ def score(
         errors=errors,
         controller_errors=cerr,
         ranking_keys=[dict(k) for k in p["ranking"]],
+        environment=dict(environment or {}),
     )

@@ -228,25 +228,19 @@ def _sha256(path: Path) -> str:
 
 def versions() -> dict[str, str]:
     """Versions of the libraries a card records (python, torch, SB3, gymnasium, numpy,
-    mujoco, haptic_gym)."""
+    mujoco, haptic_gym): the short form; the card's ``environment`` has the full record."""
     import platform
 
-    import gymnasium
-    import mujoco
-    import stable_baselines3
-    import torch
-
     import haptic_gym
+    from haptic_gym.provenance import package_version
 
-    return {
-        "python": platform.python_version(),
-        "torch": torch.__version__,
-        "stable_baselines3": stable_baselines3.__version__,
-        "gymnasium": gymnasium.__version__,
-        "numpy": np.__version__,
-        "mujoco": mujoco.__version__,
-        "haptic_gym": haptic_gym.__version__,
-    }
+    keys = {"torch": "torch", "stable_baselines3": "stable-baselines3", "gymnasium": "gymnasium",
+            "numpy": "numpy", "mujoco": "mujoco"}  # fmt: skip
+    out = {"python": platform.python_version()}
+    for key, dist in keys.items():
+        out[key] = package_version(dist) or "missing"
+    out["haptic_gym"] = str(haptic_gym.__version__)
+    return out
 
 
 def export_agent(
@@ -263,7 +257,8 @@ def export_agent(
         out_dir: Directory to write to (created).
         name: Agent name (file stem); letters, digits, ``-`` and ``_``.
         card: Extra card fields (env, training, scores, ...); ``algo`` and ``policy`` are
-            taken from the model unless given.
+            taken from the model unless given, ``versions`` and ``environment``
+            (:func:`haptic_gym.provenance.environment`, without physics) from this process.
 
     Returns:
         Path of the card (``<name>.json``).
@@ -282,6 +277,10 @@ def export_agent(
         c["policy"] = policy_spec(policy)
     c.setdefault("observation", {"center": list(OBS_CENTER), "scale": list(OBS_SCALE)})
     c.setdefault("versions", versions())
+    if "environment" not in c:
+        from haptic_gym.provenance import environment
+
+        c["environment"] = environment()
     c["format"] = CARD_FORMAT
     c["name"] = name
     weights = out / f"{name}.pth"

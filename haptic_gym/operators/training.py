@@ -452,6 +452,7 @@ def train_operator(
         },
         "evaluations": evaluator.history,
         "versions": versions(),
+        "environment": _training_environment(config),
     }
     card_path = zip_path = None
     if out is not None:
@@ -470,6 +471,17 @@ def train_operator(
             json.dumps(evaluator.history, indent=2) + "\n", encoding="utf-8"
         )
     return TrainResult(model, card_path, zip_path, steps / wall, wall, evaluator.history, card)
+
+
+def _training_environment(config: dict[str, Any]) -> dict[str, Any]:
+    """:func:`haptic_gym.provenance.environment` with the physics of the training env."""
+    from haptic_gym.provenance import environment, loop_physics
+
+    env = make_training_env(config)
+    try:
+        return environment(physics=loop_physics(env.unwrapped.loop))
+    finally:
+        env.close()
 
 
 def _operator_from_model(model: Any, name: str = "") -> TrainedOperator:
