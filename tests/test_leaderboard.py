@@ -353,6 +353,7 @@ def test_results_and_reports_record_the_environment(tmp_path, monkeypatch, diffs
 
 
 # ----------------------------------------------------------------------------- ray
+@pytest.mark.slow
 def test_ray_backend_gives_the_same_numbers_as_local(tmp_path):
     pytest.importorskip("ray", reason="Ray not installed (pip install 'haptic-gym[ray]')")
     suite = write_suite(tmp_path, CELLS[:2], seeds=(0, 1))

@@ -18,6 +18,7 @@ def test_notebook_is_stored_without_outputs():
             assert cell.outputs == [] and cell.execution_count is None
 
 
+@pytest.mark.slow
 def test_notebook_runs(tmp_path, monkeypatch):
     nbformat = pytest.importorskip("nbformat", reason=f"nbformat {DEV_EXTRA}")
     nbclient = pytest.importorskip("nbclient", reason=f"nbclient {DEV_EXTRA}")

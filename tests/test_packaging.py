@@ -75,6 +75,7 @@ def test_installed_wheel_loads_its_model_and_suites_and_knows_the_lock(wheel_ins
     assert isinstance(diffs, list) and not any("no lock" in d for d in diffs)
 
 
+@pytest.mark.slow
 def test_installed_wheel_loads_a_shipped_agent(wheel_install):
     pytest.importorskip(
         "stable_baselines3", reason="stable-baselines3 not installed (pip install 'haptic-gym[rl]')"
