@@ -31,10 +31,15 @@ def episode(controller, scenario, observer="displacement", port="joint"):
 @pytest.mark.parametrize("scenario", ["slide-anisotropic", "weak-joint"])
 def test_norm_limited_breaks_a_joint_limit_while_its_norm_bound_holds(scenario):
     """Experiments 1 and 2, default (displacement) observer: norm-limited commands a joint past
-    its own limit on most active ticks while ‖τ_cmd - τ_ref‖ <= ‖τ_max‖ holds."""
+    its own limit while ‖τ_cmd - τ_ref‖ <= ‖τ_max‖ holds.
+
+    Re-decided on converged physics (RK4×1, equal to RK4×4): in the slide on 1.8 % of the
+    ticks (RK4×4: 1.9 %), with the command up to twice the limit (peak excess 1.0× the limit),
+    in the weak-joint hold on 80 % (peak 4×). The first wave's 84 % for the slide was the
+    Euler×2 integrator's error (Euler×2 still gives 84 %)."""
     s = episode("norm-limited", scenario)
-    assert s["violation_share"] > 0.1
-    assert s["violation_peak"] > 0.1
+    assert s["violation_share"] > 0.005  # more than rounding: tens of ticks in 2-3 s
+    assert s["violation_peak"] > 0.5
     assert s["dissipation_norm_ratio"] <= 1.0 + 1e-9
 
 
@@ -58,10 +63,12 @@ def test_prioritized_keeps_every_joint_within_its_limit(scenario, controller, ob
 
 def test_published_prioritized_leaves_the_box_with_the_exact_observer():
     """Beyond the paper: with the displacement observer, demand carries over and the published
-    stage-1 bound amplifies f_ref past a joint's limit; prioritized-box never does."""
+    stage-1 bound amplifies f_ref past a joint's limit; prioritized-box never does. On
+    converged physics on 4 % (slide) to 38 % (weak joint) of the ticks, every one of them in the
+    amplifying case (Euler×2 gave 43-48 %)."""
     for scenario in ("approach-hold", "slide-anisotropic", "weak-joint", "contact-compare"):
         pub = episode("prioritized", scenario)
-        assert pub["violation_share"] > 0.05
+        assert pub["violation_share"] > 0.02
         assert pub["amplifying_violation_fraction"] > 0.5
         assert episode("prioritized-box", scenario)["violation_share"] == 0.0
 
