@@ -5,6 +5,7 @@
 #   ./dev.sh lock   -> regenerate requirements/lock.txt (and haptic_gym/_lock.json) from
 #                      pyproject.toml's dev extra; extra arguments go to pip-compile
 #                      (e.g. ./dev.sh lock --upgrade, ./dev.sh lock -P numpy)
+#   ./dev.sh goldens -> regenerate tests/goldens/*.json (after a change meant to move the numbers)
 #   ./dev.sh <any haptic-gym arguments>
 # The venv holds exactly requirements/lock.txt (pip install -r, hash-checked) plus the project
 # itself (pip install --no-deps -e .); it is reinstalled when the lock or pyproject.toml changes.
@@ -50,5 +51,6 @@ cmd=${1:-main}
 case "$cmd" in
     main) shift || true; exec $VENV/bin/haptic-gym leaderboard "$@" ;;
     test) shift; exec $VENV/bin/python -m pytest "$@" ;;
+    goldens) shift; exec $VENV/bin/python tests/golden_cases.py --write ;;
     *) exec $VENV/bin/haptic-gym "$@" ;;
 esac
