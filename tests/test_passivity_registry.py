@@ -27,6 +27,7 @@ def test_builtin_names_are_exactly_the_documented_ones():
         "prioritized",
         "prioritized-box",
         "prioritized-box-sampled",
+        "prioritized-active-set",
         "qp",
     )
     assert list_controllers()[: len(BUILTIN)] == list(BUILTIN)

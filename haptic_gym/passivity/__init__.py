@@ -14,7 +14,8 @@ Sign convention: ``f_cmd = f_ref + d`` renders on the operator, the PC dissipate
 ``-Ts·d·v``; see :mod:`haptic_gym.passivity.observer`.
 """
 
-from haptic_gym.passivity.base import PassivityController, check_inputs
+from haptic_gym.passivity.active_set import PrioritizedActiveSet
+from haptic_gym.passivity.base import KEEP, PassivityController, check_inputs
 from haptic_gym.passivity.controllers import (
     TDPA,
     NoController,
@@ -46,6 +47,7 @@ for _cls in (
     Prioritized,
     PrioritizedBox,
     PrioritizedBoxSampled,
+    PrioritizedActiveSet,
     QPController,
 ):
     register_controller(_cls.name, _cls)
@@ -61,12 +63,14 @@ BUILTIN = (
     "prioritized",
     "prioritized-box",
     "prioritized-box-sampled",
+    "prioritized-active-set",
     "qp",
 )
 
 __all__ = [
     "BUILTIN",
     "ENTRY_POINT_GROUP",
+    "KEEP",
     "TDPA",
     "Dissipation",
     "EnergyObserver",
@@ -74,6 +78,7 @@ __all__ = [
     "NormLimitedTDPA",
     "PassivityController",
     "Prioritized",
+    "PrioritizedActiveSet",
     "PrioritizedBox",
     "PrioritizedBoxSampled",
     "QPController",

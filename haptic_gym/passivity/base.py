@@ -20,6 +20,12 @@ DIRECTION_EPS = 1e-12
 #: below it (|f| < 1e-15 N or N·m) has no direction and counts as ``f_ref = 0``.
 VV_REST = 1e-30
 
+#: Default of :meth:`PassivityController.set_geometry`'s ``inertia``: keep what was set before.
+KEEP = object()
+
+#: Relative asymmetry ``max|M - Mᵀ| / max|M|`` above which an inertia is refused as not symmetric.
+SYMMETRY_RTOL = 1e-9
+
 
 def _as_vector(name: str, x: object) -> np.ndarray:
     try:
@@ -84,6 +90,9 @@ class PassivityController:
     name: ClassVar[str] = ""
     #: One line for listings: what it does and where it comes from.
     summary: ClassVar[str] = ""
+    #: True when the PC reads the port geometry: the loop then calls :meth:`set_geometry`
+    #: before ``step`` (PCs that ignore it leave this False and the loop skips the call).
+    uses_geometry: ClassVar[bool] = False
 
     def __init__(self, ts: float = 2e-4, observer: str = "displacement") -> None:
         self.observer = EnergyObserver(ts, observer)
@@ -92,6 +101,10 @@ class PassivityController:
         self._out = memoryview(self._res.f_cmd)  # item writes cost less than ndarray's
         self._held: np.ndarray | None = None
         self._h0 = self._h1 = self._h2 = 0.0
+        #: Pull direction ``g`` (port coordinates) or None: then ``g = f_ref``.
+        self._pull: np.ndarray | None = None
+        #: Port inertia: an (n, n) matrix, a scalar (``m·I``) or None (the PC's fallback).
+        self._inertia: np.ndarray | float | None = None
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
@@ -113,6 +126,100 @@ class PassivityController:
         self.observer.reset(energy)
         self._held = None
         self._h0 = self._h1 = self._h2 = 0.0
+
+    # ------------------------------------------------------------------ geometry
+    def set_geometry(self, pull_dir: object, inertia: object = KEEP) -> None:
+        """Hand the PC this tick's port geometry (optional; read by PCs with ``uses_geometry``).
+
+        Both values are copied into buffers the controller keeps (no array data is allocated
+        while the dimension stays the same), so the caller may reuse its arrays.
+
+        Args:
+            pull_dir: The vector ``g`` (port coordinates) the command must not pull against:
+                ``g·f_cmd >= 0`` whenever ``g·f_ref >= 0``. In the joint port,
+                ``g = J⁻¹ f_wall`` (so ``g·τ = f_wall·(J⁻ᵀ τ)``, the Cartesian force's
+                component along the rendered force); in the Cartesian port ``g = f_ref``. Only
+                its direction matters; ``None`` means ``g = f_ref`` (the in-port no-pull).
+            inertia: The port's inertia: an ``(n, n)`` symmetric positive-definite matrix
+                (kg·m² in the joint port, kg in the Cartesian port), or a scalar ``m`` for
+                ``m·I``; ``None`` clears it (the PC's documented fallback); omitted, the
+                previous value is kept (so the loop can refresh it at a lower rate).
+
+        Raises:
+            ValueError: naming the bad value: a non-finite or non-1-D ``pull_dir``, an inertia
+                that is not finite, square, symmetric and positive definite, or a scalar <= 0.
+        """
+        if pull_dir is None:
+            self._pull = None
+        else:
+            buf = self._pull
+            if (
+                buf is not None
+                and type(pull_dir) is np.ndarray
+                and pull_dir.shape == buf.shape
+                and pull_dir.dtype == np.float64
+            ):
+                s = float(np.dot(pull_dir, pull_dir))
+                if s - s != 0.0:
+                    _as_vector("pull_dir", pull_dir)  # raises, naming the entry
+                np.copyto(buf, pull_dir)
+            else:
+                self._pull = _as_vector("pull_dir", pull_dir).copy()
+        if inertia is not KEEP:
+            self._inertia = self._checked_inertia(inertia)
+        self._geometry_changed()
+
+    def _checked_inertia(self, inertia: object) -> np.ndarray | float | None:
+        if inertia is None:
+            return None
+        if isinstance(inertia, (int, float)) and not isinstance(inertia, bool):
+            if not (math.isfinite(inertia) and inertia > 0.0):
+                raise ValueError(
+                    f"inertia must be a finite scalar > 0 or a matrix, got {inertia!r}"
+                )
+            return float(inertia)
+        try:
+            a = np.asarray(inertia, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(
+                f"inertia must be a number or an (n, n) matrix, got {inertia!r}"
+            ) from exc
+        if a.ndim != 2 or a.shape[0] != a.shape[1] or a.shape[0] == 0:
+            raise ValueError(f"inertia must be a square (n, n) matrix, got shape {a.shape}")
+        buf = self._inertia
+        if not (isinstance(buf, np.ndarray) and buf.shape == a.shape):
+            buf = np.empty(a.shape)
+        np.copyto(buf, a)
+        n = a.shape[0]
+        if n == 3:  # floats: no temporary arrays on the per-tick path
+            m00, m01, m02, m10, m11, m12, m20, m21, m22 = buf.ravel().tolist()
+            top = max(abs(m00), abs(m11), abs(m22), abs(m01), abs(m02), abs(m12))
+            asym = max(abs(m01 - m10), abs(m02 - m20), abs(m12 - m21))
+            finite = (m00 + m01 + m02 + m10 + m11 + m12 + m20 + m21 + m22) * 0.0 == 0.0
+            minor2 = m00 * m11 - m01 * m10
+            det = m00 * (m11 * m22 - m12 * m21) - m01 * (m10 * m22 - m12 * m20)
+            det += m02 * (m10 * m21 - m11 * m20)
+            spd = m00 > 0.0 and minor2 > 0.0 and det > 0.0
+        else:
+            top = float(np.max(np.abs(buf))) if np.isfinite(buf).all() else math.inf
+            finite = top < math.inf
+            asym = float(np.max(np.abs(buf - buf.T))) if finite else 0.0
+            spd = finite
+            if finite:
+                try:
+                    np.linalg.cholesky(buf)
+                except np.linalg.LinAlgError:
+                    spd = False
+        if not finite:
+            raise ValueError(f"inertia must be finite, got {a.tolist()!r}")
+        if asym > SYMMETRY_RTOL * top:
+            raise ValueError(f"inertia must be symmetric, got {a.tolist()!r}")
+        if not spd:
+            raise ValueError(f"inertia must be positive definite, got {a.tolist()!r}")
+        return buf
+
+    def _geometry_changed(self) -> None:
+        """Called after :meth:`set_geometry` stored new values; PCs derive what they need."""
 
     # ------------------------------------------------------------------ pure
     def dissipate(

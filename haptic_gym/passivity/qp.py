@@ -10,35 +10,49 @@ from haptic_gym.passivity.base import VV_REST, PassivityController
 
 
 def max_dissipation_no_pull(
-    f: np.ndarray, v: np.ndarray, m: np.ndarray, ts: float
+    f: np.ndarray, v: np.ndarray, m: np.ndarray, ts: float, g: np.ndarray | None = None
 ) -> tuple[float, np.ndarray]:
-    """Most energy a command in the box that does not pull (``f·c >= 0``) can dissipate (J).
+    """Most energy a command in the box that does not pull can dissipate (J).
 
-    The LP ``max -Ts (c - f)·v`` over ``|c_i| <= m_i``, ``f·c >= 0`` is a fractional knapsack:
-    start at the box corner ``c_i = -m_i sign(v_i)`` (axes with ``v_i = 0`` go to
-    ``m_i sign(f_i)``); if that pulls, buy back ``f·c`` on the axes where the corner opposes
-    ``f``, cheapest first (cost ``|v_i|`` per unit of ``|f_i|`` gained). Exact; the tests check
-    it against HiGHS.
+    No pull means ``g·c >= min(0, g·f)`` with ``g`` the pull direction (``g = f`` when omitted:
+    ``f·c >= 0``): ``g·c >= 0`` whenever ``g·f >= 0``, and a reference that already pulls along
+    ``g`` is not made to pull more. The LP ``max -Ts (c - f)·v`` over ``|c_i| <= m_i`` and that
+    constraint is a fractional knapsack: start at the box corner ``c_i = -m_i sign(v_i)`` (axes
+    with ``v_i = 0`` go to ``m_i sign(g_i)``); if that pulls, buy back ``g·c`` on the axes where
+    the corner opposes ``g``, cheapest first (cost ``|v_i|`` per unit of ``|g_i|`` gained).
+    Exact; the tests check it against HiGHS.
+
+    Args:
+        f: Reference (N or N·m), shape ``(n,)``.
+        v: Velocity (m/s or rad/s), shape ``(n,)``.
+        m: Limits (> 0), shape ``(n,)``.
+        ts: Sample time (s).
+        g: Pull direction, shape ``(n,)``; ``None`` for ``g = f``. A ``g`` with ``gᵀg <= 1e-30``
+            has no direction and constrains nothing.
 
     Returns:
         ``(dissipation in J, the maximizing command)``.
     """
+    g = f if g is None else g
     sv = np.sign(v)
-    c = np.where(sv != 0.0, -m * sv, m * np.sign(f))
-    # a reference with no direction (|f| < 1e-15) cannot be pulled against, as in the closed forms
-    deficit = -float(f @ c) if float(f @ f) > VV_REST else 0.0
+    c = np.where(sv != 0.0, -m * sv, m * np.sign(g))
+    # a pull direction with no direction (|g| < 1e-15) cannot be pulled against
+    if float(g @ g) > VV_REST:
+        deficit = min(0.0, float(g @ f)) - float(g @ c)
+    else:
+        deficit = 0.0
     if deficit > 0.0:
-        # Axes where c_i opposes f_i can move by up to 2 m_i towards m_i sign(f_i).
-        movable = np.flatnonzero((c * f) < 0.0)
+        # Axes where c_i opposes g_i can move by up to 2 m_i towards m_i sign(g_i).
+        movable = np.flatnonzero((c * g) < 0.0)
         with np.errstate(over="ignore"):
-            ratio = np.abs(v[movable]) / np.abs(f[movable])
+            ratio = np.abs(v[movable]) / np.abs(g[movable])
         for i in movable[np.argsort(ratio, kind="stable")]:
-            gain_per_unit = abs(f[i])
+            gain_per_unit = abs(g[i])
             need = deficit / gain_per_unit
             if need <= 2.0 * m[i]:  # this axis closes the deficit: stop (no rounding residue)
-                c[i] += need * np.sign(f[i])
+                c[i] += need * np.sign(g[i])
                 break
-            c[i] += 2.0 * m[i] * np.sign(f[i])
+            c[i] += 2.0 * m[i] * np.sign(g[i])
             deficit -= 2.0 * m[i] * gain_per_unit
     return ts * (float(f @ v) - float(v @ c)), c
 
@@ -91,18 +105,27 @@ class QPController(PassivityController):
     """Online optimization PC, in the spirit of Ott et al. 2011.
 
     Each tick: the command ``c`` inside the box ``|c_i| <= f_max_i`` that does not pull
-    (``f_ref·c >= 0``), dissipates ``D* = min(demand, D_max)`` — the demand, or the most those
-    constraints allow (:func:`max_dissipation_no_pull`) — and among those is closest to
+    (``g·c >= min(0, g·f_ref)``, with ``g = f_ref`` unless a pull direction was set through
+    :meth:`set_geometry`), dissipates ``D* = min(demand, D_max)`` — the demand, or the most
+    those constraints allow (:func:`max_dissipation_no_pull`) — and among those is closest to
     ``f_ref``::
 
-        min ||c - f_ref||²  s.t.  |c_i| <= f_max_i,  f_ref·c >= 0,  -Ts (c - f_ref)·v >= D*
+        min ||c - f_ref||²  s.t.  |c_i| <= f_max_i,  g·c >= min(0, g·f_ref),
+                                  -Ts (c - f_ref)·v >= D*
 
-    solved exactly through its KKT conditions: ``c = clip(f_ref - λ Ts v + μ f_ref, ±f_max)``;
+    solved exactly through its KKT conditions: ``c = clip(f_ref - λ Ts v + μ g, ±f_max)``;
     for a given ``μ`` the smallest feasible ``λ`` comes from an exact breakpoint search
     (:func:`_project_knapsack`), and ``μ > 0`` (only when the ``μ = 0`` answer pulls) is the
-    root of the monotone ``f_ref·c(μ)`` (Brent). The tests check it against SLSQP. A reference
+    root of the monotone ``g·c(μ)`` (Brent). The tests check it against SLSQP. A reference
     outside the box is first projected into it. About a hundred µs per tick: the yardstick, not
-    a controller for a 5 kHz loop.
+    a controller for a 5 kHz loop. It ignores any inertia: it has no damping cap.
+
+    Args:
+        ts: Sample time (s).
+        observer: Observer form.
+        geometry: Announce ``uses_geometry`` to the loop, so that it hands this PC the port's
+            pull direction (default False: ``g = f_ref``, the in-port no-pull). A pull
+            direction set through :meth:`set_geometry` is used either way.
     """
 
     name = "qp"
@@ -110,27 +133,44 @@ class QPController(PassivityController):
         "Ott et al. 2011 spirit: closest command to f_ref in the box, no pull, that dissipates"
     )
 
+    def __init__(
+        self, ts: float = 2e-4, observer: str = "displacement", *, geometry: bool = False
+    ) -> None:
+        super().__init__(ts=ts, observer=observer)
+        if not isinstance(geometry, bool):
+            raise ValueError(f"geometry must be True or False, got {geometry!r}")
+        self.uses_geometry = geometry  # type: ignore[misc]
+
     def _kn(self, f, v, e, m):
         ts = self.ts
+        g = self._pull
+        if g is None:
+            g = f
+        elif g.shape != f.shape:
+            raise ValueError(
+                f"pull_dir has {g.shape[0]} entries but the port has n = {f.shape[0]} axes"
+            )
         demand = -e
-        d_max, c_lp = max_dissipation_no_pull(f, v, m, ts)
+        d_max, c_lp = max_dissipation_no_pull(f, v, m, ts, g)
         target = min(demand, d_max)
         f_in = np.clip(f, -m, m)
         diss_of = lambda c: ts * float(f @ v - v @ c)  # noqa: E731
         if target <= 0.0 or diss_of(f_in) >= target or float(v @ v) <= VV_REST:
             return f_in, diss_of(f_in), 0.0, 0.0  # nothing asked, or at rest (as the others)
-        if float(f @ f) <= VV_REST:
+        if float(g @ g) <= VV_REST:
             f_pull = np.zeros_like(f)  # no direction: nothing to pull against
         else:
-            f_pull = f
+            f_pull = g
+        # no pull: f_pull·c >= floor (0, or the reference's own pull if it already pulls)
+        floor = min(0.0, float(f_pull @ f))
         # Exact solve. KKT: c = clip(f - λ a + μ f_pull, -m, m) with λ, μ >= 0, where a·c <= β
         # is the dissipation constraint. μ = 0 first; if that pulls, find the μ that makes
-        # f_pull·c = 0 (a non-decreasing function of μ: the derivative of the concave dual).
+        # f_pull·c = floor (a non-decreasing function of μ: the derivative of the concave dual).
         a = (ts * v).tolist()
         beta = ts * float(f @ v) - target * (1.0 - 1e-12)
         fl, gl, ml = f.tolist(), f_pull.tolist(), m.tolist()
         cl, lam = _project_knapsack(fl, a, beta, ml)
-        if lam != math.inf and sum(g * x for g, x in zip(gl, cl, strict=True)) < 0.0:
+        if lam != math.inf and sum(g * x for g, x in zip(gl, cl, strict=True)) < floor:
             from scipy.optimize import brentq
 
             def shifted(mu: float) -> list[float]:
@@ -138,7 +178,7 @@ class QPController(PassivityController):
 
             def pull(mu: float) -> float:
                 c_mu = _project_knapsack(shifted(mu), a, beta, ml)[0]
-                return sum(g * x for g, x in zip(gl, c_mu, strict=True))
+                return sum(g * x for g, x in zip(gl, c_mu, strict=True)) - floor
 
             hi_mu = 1.0
             # a tiny f_ref component against a large limit needs a large μ (~ f_max_i/|f_i|)
@@ -151,11 +191,11 @@ class QPController(PassivityController):
                 lam = math.inf
         c = np.array(cl) if lam != math.inf else c_lp.copy()  # inf: the LP's optimum
         pull_now = float(f_pull @ c)
-        if pull_now < 0.0:  # rounding: remove the component that pulls
-            c = np.clip(c - (pull_now / float(f @ f)) * f, -m, m)
+        if pull_now < floor:  # rounding: remove the component that pulls
+            c = np.clip(c - ((pull_now - floor) / float(f_pull @ f_pull)) * f_pull, -m, m)
         # rounding scale of f_pull·c: a pull below it is no pull
         pull_tol = -1e-12 * float(np.linalg.norm(f_pull)) * (float(np.linalg.norm(m)) + 1.0)
-        if diss_of(c) < target * (1.0 - 1e-9) or float(f_pull @ c) < pull_tol:
+        if diss_of(c) < target * (1.0 - 1e-9) or float(f_pull @ c) - floor < pull_tol:
             # Degenerate references (components 1e10 apart) lose the target to cancellation in
             # clip(f + μ f - λ a) (the solve aims at 1 - 1e-12 of it); move towards the LP
             # point, which meets both constraints.
@@ -163,7 +203,7 @@ class QPController(PassivityController):
             for _ in range(60):
                 mid = 0.5 * (lo + hi)
                 cm = c + mid * (c_lp - c)
-                if diss_of(cm) >= target * (1.0 - 1e-9) and float(f_pull @ cm) >= pull_tol:
+                if diss_of(cm) >= target * (1.0 - 1e-9) and float(f_pull @ cm) - floor >= pull_tol:
                     hi = mid
                 else:
                     lo = mid

@@ -1,0 +1,466 @@
+"""``prioritized-active-set``: box-exact, no pull in the port's geometry, inertia-aware damping.
+
+The derivation is in :class:`PrioritizedActiveSet`'s docstring and in ``docs/controllers.md``.
+"""
+
+from __future__ import annotations
+
+import math
+from math import sqrt
+
+import numpy as np
+
+from haptic_gym.passivity.base import DIRECTION_EPS, VV_REST, PassivityController
+from haptic_gym.passivity.controllers import sampled_damper_cap
+
+_INF = math.inf
+
+#: A pull direction whose free part has ``g_Fᵀg_F`` below this share of ``gᵀg`` (|g_F| < 1e-15
+#: |g|) no longer constrains the free axes: a move along them changes ``g·c`` by rounding only.
+FREE_PULL_EPS = 1e-30
+
+
+def damper_room(q: float, p: float, r: float, s: float, uu: float, ts: float) -> float:
+    """Largest ``α >= 0`` keeping ``Ts·dᵀM⁻¹d <= 2·(-v·d)`` after ``d ← d - α u``.
+
+    With ``q = dᵀM⁻¹d``, ``p = -v·d`` (>= 0), ``r = dᵀM⁻¹u``, ``s = uᵀM⁻¹u`` and
+    ``uu = v·u = uᵀu``, the condition is ``Ts s α² - 2 (Ts r + uu) α + (Ts q - 2 p) <= 0``; its
+    larger root, written without cancellation. ``h = Ts q - 2 p <= 0`` holds before the move.
+    """
+    b = ts * r + uu
+    h = ts * q - 2.0 * p
+    if h > 0.0:  # rounding of a bound met exactly: no room
+        h = 0.0
+    root = math.sqrt(b * b - ts * s * h)
+    if b >= 0.0:
+        return (b + root) / (ts * s)
+    return -h / (root - b) if root - b > 0.0 else 0.0
+
+
+class PrioritizedActiveSet(PassivityController):
+    """Prioritized dissipation that walks the actuator box's active set (ours).
+
+    One tick: reference ``f`` (port coordinates), velocity ``v``, demand ``D = -E > 0``, limits
+    ``m``, the pull direction ``g`` (:meth:`set_geometry`; ``g = f`` when not set) and the port
+    inertia ``M`` (:meth:`set_geometry`; ``mass·I`` when not set). The command ``c = f + d``
+    dissipates ``Ts·(-d·v)`` and keeps, exactly in exact arithmetic:
+
+    * the box ``|c_i| <= m_i`` (given a feasible reference ``|f_i| <= m_i``);
+    * no pull: ``g·c >= min(0, g·f)`` (so ``g·c >= 0`` whenever ``g·f >= 0``, and a reference
+      that already pulls is never made to pull more);
+    * the sampled-damper bound on the whole damping force:
+      ``Ts·dᵀM⁻¹d <= 2·(-d·v)``, i.e. ``d``, held for one tick on the inertia alone, does not
+      raise its kinetic energy (``(v + Ts M⁻¹d)ᵀM(v + Ts M⁻¹d) <= vᵀMv``). For a damper along one
+      direction ``u``, ``d = -α u``, this is Colgate & Schenkel's ``α <= 2 m_u/Ts`` with
+      ``m_u = uᵀu / uᵀM⁻¹u`` the inertia the damper feels along ``u`` (for a non-diagonal
+      ``M`` this is at most ``uᵀMu/uᵀu``, and at least the smallest eigenvalue of ``M``). Each
+      stage's damping obeys its own bound as well (``α_k <= 2 m_k/Ts``).
+
+    Derivation. *Stage 1* (along ``f``, the paper's priority), ``p = f·v/fᵀf``:
+    ``d = -α p f``, ``c = (1 - α p) f``, dissipating ``Ts α p² fᵀf``. For ``p > 0`` the
+    command shrinks: ``α <= 1/p`` keeps ``c = s f`` with ``s >= 0``, hence in the box and with
+    ``g·c = s g·f`` of the sign of ``g·f``. For ``p < 0`` it grows by ``1 + α|p|``: the ratio
+    test ``α <= min_i (m_i/|f_i| - 1)/|p|`` keeps the box, and ``α = 0`` if ``g·f < 0`` (it
+    would pull more). The damper bound reads ``α <= 2 fᵀf / (Ts fᵀM⁻¹f)``.
+
+    *Stage 2* (the residual), a walk over the box's active set. With ``S`` the axes already at
+    a bound and ``F`` the free ones, ``u`` is the orthogonal projection of ``v`` onto
+    ``W = {x : x_S = 0, g·x = 0}``: ``u = v_F - (g_F·v_F / g_Fᵀg_F) g_F``. Moving ``c ← c - α u``
+    changes no saturated axis, leaves ``g·c`` as stage 1 left it (``g·u = 0``) and dissipates
+    ``Ts α v·u = Ts α uᵀu`` (``u`` is a projection of ``v``). ``α`` is the smallest of: the
+    residual demand ``D/(Ts uᵀu)``; the box ratio test on the free axes,
+    ``(m_i + sign(u_i) c_i)/|u_i|``; this direction's damper bound ``2 uᵀu/(Ts uᵀM⁻¹u)``; and
+    the room left in the whole-force bound, the larger root of
+    ``Ts s α² - 2 (Ts r + uᵀu) α + (Ts q - 2 P) <= 0`` (``q = dᵀM⁻¹d``, ``P = -v·d``,
+    ``r = dᵀM⁻¹u``, ``s = uᵀM⁻¹u``; :func:`damper_room`). If the box test bound, that axis
+    joins ``S`` and the walk goes on along the new projection. For ``g = f`` its first step is
+    ``prioritized-box``'s second stage; the next ones keep dissipating on the axes that still
+    have room, where ``prioritized-box`` stops at the first limit.
+
+    *Stage 3* (what demand is left once stage 2 stops): the no-pull slack. The walk drops
+    ``g·x = 0`` from ``W`` (``u = v_F``) and goes on with the same bounds plus
+    ``α <= (g·c - min(0, g·f)) / g·u`` when ``g·u > 0``; when that one binds, ``g·c`` has reached
+    its floor and the walk takes ``g·x = 0`` back for the rest. So the force along ``g`` (the
+    wall's normal) is given up only for demand nothing else can pay, and never below zero.
+
+    Each step saturates one more axis or switches the ``g`` constraint (off once, on once), so
+    there are at most ``n + 3`` steps: a closed form (the breakpoints of a piecewise-linear
+    path), not an iteration to a tolerance. What ``qp`` can still reach and this cannot: the
+    optimum of a linear program over the box may need an order of moves the greedy walk does
+    not take, and the demand beyond the damper bound, which ``qp`` does not have.
+
+    Why the whole-force bound: the stages' directions are orthogonal in port coordinates but
+    coupled through ``M``, and successive walk directions can be nearly parallel, so per-stage
+    caps alone can add up to a damping well above ``2m/Ts`` along one direction.
+
+    ``alpha`` is stage 1's damping, ``alpha_o`` that of the walk's first step that moves (the
+    paper's ``α_o``).
+
+    Args:
+        mass: Fallback inertia ``mass·I`` when no inertia is set (port units: kg·m² in the
+            joint port, kg in the Cartesian port); default 2e-3 kg·m², below the device's
+            3.3e-3 kg·m² joint inertia, so the fallback cap is on the safe side there.
+        ts: Sample time (s).
+        observer: Observer form.
+    """
+
+    name = "prioritized-active-set"
+    summary = (
+        "ours: prioritized along f_ref, then an exact active-set walk on the box; no pull "
+        "along the port's g; whole-force damper bound from the inertia"
+    )
+    uses_geometry = True
+
+    def __init__(self, mass: float = 2e-3, ts: float = 2e-4, observer: str = "displacement"):
+        super().__init__(ts=ts, observer=observer)
+        self.mass, _ = sampled_damper_cap(mass, self.ts)
+        self._geometry_changed()
+
+    # ------------------------------------------------------------------ geometry
+    def _geometry_changed(self) -> None:
+        g = self._pull
+        self._g3 = g is not None and g.shape[0] == 3
+        if self._g3:
+            self._gx, self._gy, self._gz = g.tolist()  # type: ignore[union-attr]
+        inertia = self._inertia
+        if inertia is None or isinstance(inertia, float):
+            w = 1.0 / (self.mass if inertia is None else inertia)
+            self._minv: np.ndarray | float = w
+            self._w3 = True
+            self._w00 = self._w11 = self._w22 = w
+            self._w01 = self._w02 = self._w12 = 0.0
+            return
+        n = inertia.shape[0]
+        self._w3 = n == 3
+        if n == 3:  # symmetric inverse by cofactors, plain floats
+            a, b, c, _, d, e, _, _, f = inertia.ravel().tolist()
+            c00 = d * f - e * e
+            c01 = c * e - b * f
+            c02 = b * e - c * d
+            det = a * c00 + b * c01 + c * c02
+            k = 1.0 / det
+            self._w00 = c00 * k
+            self._w01 = c01 * k
+            self._w02 = c02 * k
+            self._w11 = (a * f - c * c) * k
+            self._w12 = (b * c - a * e) * k
+            self._w22 = (a * d - b * b) * k
+            self._minv = -1.0  # marks "matrix": the numpy path builds it when asked
+        else:
+            sym = 0.5 * (inertia + inertia.T)
+            self._minv = np.linalg.inv(sym)
+
+    def _minv_n(self, n: int) -> np.ndarray | float:
+        """``M⁻¹`` for the numpy path: a scalar ``1/m`` or an ``(n, n)`` matrix."""
+        minv = self._minv
+        if isinstance(minv, float) and minv < 0.0:  # a 3x3 inverse held as floats
+            w = np.array(
+                [
+                    [self._w00, self._w01, self._w02],
+                    [self._w01, self._w11, self._w12],
+                    [self._w02, self._w12, self._w22],
+                ]
+            )
+            minv = w
+        if isinstance(minv, np.ndarray) and minv.shape[0] != n:
+            raise ValueError(
+                f"inertia is {minv.shape[0]}x{minv.shape[0]} but the port has n = {n} axes"
+            )
+        return minv
+
+    def _pull_n(self, f: np.ndarray) -> np.ndarray:
+        g = self._pull
+        if g is None:
+            return f
+        if g.shape != f.shape:
+            raise ValueError(
+                f"pull_dir has {g.shape[0]} entries but the port has n = {f.shape[0]} axes"
+            )
+        return g
+
+    # ------------------------------------------------------------------ n = 3, floats
+    def _k3(self, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
+        # Written out in floats, no sub-calls: this is the 5 kHz fast path; _kn is the reference.
+        ts = self.ts
+        if self._pull is None:
+            g0, g1, g2 = f0, f1, f2
+        elif self._g3:
+            g0, g1, g2 = self._gx, self._gy, self._gz
+        else:
+            self._pull_n(np.zeros(3))  # raises, naming the dimensions
+        if not self._w3:
+            self._minv_n(3)  # raises, naming the dimensions
+        w00 = self._w00
+        w01 = self._w01
+        w02 = self._w02
+        w11 = self._w11
+        w12 = self._w12
+        w22 = self._w22
+        demand = -e
+        ff = f0 * f0 + f1 * f1 + f2 * f2
+        vv = v0 * v0 + v1 * v1 + v2 * v2
+        gg = g0 * g0 + g1 * g1 + g2 * g2
+        gf = g0 * f0 + g1 * f1 + g2 * f2
+        c0, c1, c2 = f0, f1, f2
+        d0 = d1 = d2 = 0.0
+        a = ao = diss = 0.0
+        # ---- stage 1: along f
+        if ff > VV_REST:
+            fv = f0 * v0 + f1 * v1 + f2 * v2
+            p = fv / ff
+            vfv = fv * p
+            if vfv > VV_REST:
+                a = demand / (ts * vfv)
+                fw = (
+                    w00 * f0 * f0
+                    + w11 * f1 * f1
+                    + w22 * f2 * f2
+                    + 2.0 * (w01 * f0 * f1 + w02 * f0 * f2 + w12 * f1 * f2)
+                )
+                t = 2.0 * ff / (ts * fw)
+                if a > t:
+                    a = t
+                if p > 0.0:
+                    if a * p > 1.0:
+                        a = 1.0 / p
+                elif gg > VV_REST and gf < 0.0:
+                    a = 0.0
+                else:  # amplifying f by (1 + alpha|p|): ratio test on each axis
+                    q = -p
+                    if f0 != 0.0 and (1.0 + a * q) * abs(f0) > m0:
+                        a = (m0 / abs(f0) - 1.0) / q
+                    if f1 != 0.0 and (1.0 + a * q) * abs(f1) > m1:
+                        a = (m1 / abs(f1) - 1.0) / q
+                    if f2 != 0.0 and (1.0 + a * q) * abs(f2) > m2:
+                        a = (m2 / abs(f2) - 1.0) / q
+                    if a < 0.0:
+                        a = 0.0
+                s = 1.0 - a * p
+                if s < 0.0:
+                    s = 0.0
+                c0 = s * f0
+                c1 = s * f1
+                c2 = s * f2
+                d0 = c0 - f0
+                d1 = c1 - f1
+                d2 = c2 - f2
+                diss = ts * a * vfv
+                demand -= diss
+        # ---- stages 2 and 3: the walk over the active set
+        floor = gf if gf < 0.0 else 0.0
+        keep = slack = gg > VV_REST
+        fr0 = fr1 = fr2 = True
+        for _ in range(6):  # <= 3 saturations, 2 switches, 1 last step
+            if demand <= 0.0:
+                break
+            u0 = v0 if fr0 else 0.0
+            u1 = v1 if fr1 else 0.0
+            u2 = v2 if fr2 else 0.0
+            if keep:
+                h0 = g0 if fr0 else 0.0
+                h1 = g1 if fr1 else 0.0
+                h2 = g2 if fr2 else 0.0
+                hh = h0 * h0 + h1 * h1 + h2 * h2
+                if hh > FREE_PULL_EPS * gg:
+                    k = (h0 * u0 + h1 * u1 + h2 * u2) / hh
+                    u0 -= k * h0
+                    u1 -= k * h1
+                    u2 -= k * h2
+            uu = u0 * u0 + u1 * u1 + u2 * u2
+            if uu <= DIRECTION_EPS * vv or uu <= VV_REST:
+                if slack:
+                    slack = keep = False
+                    continue
+                break
+            z0 = w00 * u0 + w01 * u1 + w02 * u2
+            z1 = w01 * u0 + w11 * u1 + w12 * u2
+            z2 = w02 * u0 + w12 * u1 + w22 * u2
+            su = u0 * z0 + u1 * z1 + u2 * z2
+            da = demand / (ts * uu)
+            t = 2.0 * uu / (ts * su)
+            if da > t:
+                da = t
+            # room left in the whole-force bound (damper_room, inlined)
+            qd = (
+                w00 * d0 * d0
+                + w11 * d1 * d1
+                + w22 * d2 * d2
+                + 2.0 * (w01 * d0 * d1 + w02 * d0 * d2 + w12 * d1 * d2)
+            )
+            b = ts * (d0 * z0 + d1 * z1 + d2 * z2) + uu
+            h = ts * qd + 2.0 * (v0 * d0 + v1 * d1 + v2 * d2)
+            if h > 0.0:
+                h = 0.0
+            root = sqrt(b * b - ts * su * h)
+            if b >= 0.0:
+                t = (b + root) / (ts * su)
+            else:
+                t = -h / (root - b) if root - b > 0.0 else 0.0
+            if da > t:
+                da = t
+            # box ratio test on the free axes (first minimum, as the numpy path)
+            hit = -1
+            best = _INF
+            if fr0 and u0 != 0.0:
+                best = ((m0 + c0) / u0) if u0 > 0.0 else ((m0 - c0) / -u0)
+                hit = 0
+            if fr1 and u1 != 0.0:
+                t = ((m1 + c1) / u1) if u1 > 0.0 else ((m1 - c1) / -u1)
+                if t < best:
+                    best = t
+                    hit = 1
+            if fr2 and u2 != 0.0:
+                t = ((m2 + c2) / u2) if u2 > 0.0 else ((m2 - c2) / -u2)
+                if t < best:
+                    best = t
+                    hit = 2
+            if best <= da:
+                da = best if best > 0.0 else 0.0
+            else:
+                hit = -1
+            lands = False  # stage 3 reaches g·c = floor
+            if not keep and gg > VV_REST:
+                gu = g0 * u0 + g1 * u1 + g2 * u2
+                room = g0 * c0 + g1 * c1 + g2 * c2 - floor
+                if gu > 0.0 and room <= da * gu:
+                    da = room / gu if room > 0.0 else 0.0
+                    hit = -1
+                    lands = True
+            c0 -= da * u0
+            c1 -= da * u1
+            c2 -= da * u2
+            d0 -= da * u0
+            d1 -= da * u1
+            d2 -= da * u2
+            gained = ts * da * uu
+            diss += gained
+            demand -= gained
+            if ao == 0.0:
+                ao = da
+            if lands:
+                keep = True
+                continue
+            if hit < 0:
+                if slack and demand > 0.0:
+                    slack = keep = False
+                    continue
+                break
+            if hit == 0:
+                c0 = -m0 if u0 > 0.0 else m0
+                d0 = c0 - f0
+                fr0 = False
+            elif hit == 1:
+                c1 = -m1 if u1 > 0.0 else m1
+                d1 = c1 - f1
+                fr1 = False
+            else:
+                c2 = -m2 if u2 > 0.0 else m2
+                d2 = c2 - f2
+                fr2 = False
+        # clamp: changes nothing but rounding error
+        c0 = m0 if c0 > m0 else (-m0 if c0 < -m0 else c0)
+        c1 = m1 if c1 > m1 else (-m1 if c1 < -m1 else c1)
+        c2 = m2 if c2 > m2 else (-m2 if c2 < -m2 else c2)
+        return c0, c1, c2, diss, a, ao
+
+    # ------------------------------------------------------------------ any n
+    def _kn(self, f, v, e, m):
+        ts = self.ts
+        n = f.shape[0]
+        g = self._pull_n(f)
+        minv = self._minv_n(n)
+
+        def mv(x: np.ndarray) -> np.ndarray:
+            return minv * x if isinstance(minv, float) else minv @ x
+
+        demand = -e
+        ff = float(f @ f)
+        vv = float(v @ v)
+        gg = float(g @ g)
+        gf = float(g @ f)
+        c = f.copy()
+        d = np.zeros(n)
+        a = ao = diss = 0.0
+        # ---- stage 1: along f
+        if ff > VV_REST:
+            fv = float(f @ v)
+            p = fv / ff
+            vfv = fv * p
+            if vfv > VV_REST:
+                a = demand / (ts * vfv)
+                a = min(a, 2.0 * ff / (ts * float(f @ mv(f))))
+                if p > 0.0:
+                    a = min(a, 1.0 / p)
+                elif gg > VV_REST and gf < 0.0:
+                    a = 0.0
+                else:
+                    nz = f != 0.0
+                    with np.errstate(over="ignore"):
+                        ratio = float(np.min(m[nz] / np.abs(f[nz]) - 1.0)) / -p
+                    a = max(0.0, min(a, ratio))
+                s = max(0.0, 1.0 - a * p)
+                c = s * f
+                d = c - f
+                diss = ts * a * vfv
+                demand -= diss
+        # ---- stages 2 and 3: the walk over the active set
+        floor = min(0.0, gf)  # no pull: g·c >= floor
+        keep = gg > VV_REST  # stage 2: u ⟂ g, so g·c stays as stage 1 left it
+        slack = keep  # stage 3 still to come: spend g·c - floor
+        free = np.ones(n, bool)
+        for _ in range(n + 3):  # <= n saturations, 2 switches, 1 last step
+            if demand <= 0.0:
+                break
+            vf = np.where(free, v, 0.0)
+            u = vf
+            if keep:
+                gfree = np.where(free, g, 0.0)
+                ggf = float(gfree @ gfree)
+                if ggf > FREE_PULL_EPS * gg:
+                    u = vf - (float(gfree @ vf) / ggf) * gfree
+            uu = float(u @ u)
+            if uu <= DIRECTION_EPS * vv or uu <= VV_REST:
+                if slack:
+                    slack = keep = False
+                    continue
+                break
+            mu = mv(u)
+            su = float(u @ mu)
+            da = demand / (ts * uu)
+            da = min(da, 2.0 * uu / (ts * su))
+            da = min(da, damper_room(float(d @ mv(d)), -float(v @ d), float(d @ mu), su, uu, ts))
+            hit = -1
+            nz = np.flatnonzero(free & (u != 0.0))
+            if nz.size:
+                with np.errstate(over="ignore"):
+                    room = (m[nz] + np.sign(u[nz]) * c[nz]) / np.abs(u[nz])
+                j = int(np.argmin(room))
+                if room[j] <= da:
+                    da = max(0.0, float(room[j]))
+                    hit = int(nz[j])
+            lands = False  # stage 3 reaches g·c = floor
+            if not keep and gg > VV_REST:
+                gu = float(g @ u)
+                if gu > 0.0 and (float(g @ c) - floor) <= da * gu:
+                    da = max(0.0, (float(g @ c) - floor) / gu)
+                    hit = -1
+                    lands = True
+            c = c - da * u
+            d = d - da * u
+            gained = ts * da * uu
+            diss += gained
+            demand -= gained
+            if ao == 0.0:
+                ao = da
+            if lands:
+                keep = True
+                continue
+            if hit < 0:
+                if slack and demand > 0.0:
+                    slack = keep = False
+                    continue
+                break
+            c[hit] = -m[hit] if u[hit] > 0.0 else m[hit]
+            d[hit] = c[hit] - f[hit]
+            free[hit] = False
+        return np.clip(c, -m, m), diss, a, ao
