@@ -21,3 +21,36 @@ def ticks(draw, n=None, min_n=1, max_n=7, feasible=True):
     )
     energy = -draw(st.floats(1e-9, 1.0, **fin))
     return f_ref, v, energy, f_max
+
+
+@st.composite
+def geometries(draw, n, f_ref):
+    """(g, inertia) for one tick: a pull direction and an SPD port inertia (kg·m²).
+
+    ``g`` is drawn three ways: the joint-port wall geometry ``g = J⁻¹ f_wall`` with
+    ``f_ref = Jᵀ f_wall`` (so ``g = (JᵀJ)⁻¹ f_ref``, ``g·f_ref >= 0``) for a random Jacobian of
+    condition number below 1e3; an arbitrary vector (``g·f_ref`` of either sign); or None.
+    """
+    fin = {"allow_nan": False, "allow_infinity": False}
+
+    def matrix():
+        return np.array(
+            draw(st.lists(st.floats(-1.0, 1.0, **fin), min_size=n * n, max_size=n * n))
+        ).reshape(n, n)
+
+    kind = draw(st.sampled_from(["jacobian", "free", "none"]))
+    if kind == "jacobian":
+        jac = matrix() + draw(st.floats(0.2, 2.0, **fin)) * np.eye(n)
+        s = np.linalg.svd(jac, compute_uv=False)
+        if s[-1] < 1e-3 * s[0]:
+            jac = np.eye(n)
+        g = np.linalg.solve(jac.T @ jac, f_ref)
+    elif kind == "free":
+        g = np.array(draw(st.lists(st.floats(-10.0, 10.0, **fin), min_size=n, max_size=n)))
+    else:
+        g = None
+    b = matrix()
+    scale = draw(st.floats(1e-4, 1e-1, **fin))
+    inertia = scale * (b @ b.T + draw(st.floats(0.05, 1.0, **fin)) * np.eye(n))
+    inertia = 0.5 * (inertia + inertia.T)
+    return g, inertia

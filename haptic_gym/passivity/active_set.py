@@ -266,6 +266,10 @@ class PrioritizedActiveSet(PassivityController):
                     u0 -= k * h0
                     u1 -= k * h1
                     u2 -= k * h2
+                    k = (h0 * u0 + h1 * u1 + h2 * u2) / hh  # twice: see _kn
+                    u0 -= k * h0
+                    u1 -= k * h1
+                    u2 -= k * h2
             uu = u0 * u0 + u1 * u1 + u2 * u2
             if uu <= DIRECTION_EPS * vv or uu <= VV_REST:
                 if slack:
@@ -418,6 +422,10 @@ class PrioritizedActiveSet(PassivityController):
                 ggf = float(gfree @ gfree)
                 if ggf > FREE_PULL_EPS * gg:
                     u = vf - (float(gfree @ vf) / ggf) * gfree
+                    # Projecting twice: for v nearly along g, the first pass leaves a rounding
+                    # error along g of order ulp(|v|), large against the small u; the second
+                    # removes it, so that u ⟂ g to ulp(|u|) and both code paths agree.
+                    u = u - (float(gfree @ u) / ggf) * gfree
             uu = float(u @ u)
             if uu <= DIRECTION_EPS * vv or uu <= VV_REST:
                 if slack:
