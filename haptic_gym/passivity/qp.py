@@ -37,10 +37,8 @@ def max_dissipation_no_pull(
     sv = np.sign(v)
     c = np.where(sv != 0.0, -m * sv, m * np.sign(g))
     # a pull direction with no direction (|g| < 1e-15) cannot be pulled against
-    if float(g @ g) > VV_REST:
-        deficit = min(0.0, float(g @ f)) - float(g @ c)
-    else:
-        deficit = 0.0
+    floor = min(0.0, float(g @ f))
+    deficit = floor - float(g @ c) if float(g @ g) > VV_REST else 0.0
     if deficit > 0.0:
         # Axes where c_i opposes g_i can move by up to 2 m_i towards m_i sign(g_i).
         movable = np.flatnonzero((c * g) < 0.0)
@@ -49,8 +47,9 @@ def max_dissipation_no_pull(
         for i in movable[np.argsort(ratio, kind="stable")]:
             gain_per_unit = abs(g[i])
             need = deficit / gain_per_unit
-            if need <= 2.0 * m[i]:  # this axis closes the deficit: stop (no rounding residue)
-                c[i] += need * np.sign(g[i])
+            if need <= 2.0 * m[i]:  # this axis closes the deficit: solve g·c = floor for it
+                c[i] = 0.0
+                c[i] = min(m[i], max(-m[i], (floor - float(g @ c)) / g[i]))
                 break
             c[i] += 2.0 * m[i] * np.sign(g[i])
             deficit -= 2.0 * m[i] * gain_per_unit
