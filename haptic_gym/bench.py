@@ -8,6 +8,9 @@ import numpy as np
 
 from haptic_gym.passivity import BUILTIN, make_controller
 
+#: Armature (rotor) inertia at each joint of the benchmark geometry (kg·m², ``docs/env.md``).
+BENCH_ARMATURE = 1.4e-3
+
 
 def controller_inputs(n_ticks: int = 10_000, seed: int = 0, n: int = 3) -> dict[str, np.ndarray]:
     """A fixed, seeded set of PC inputs: feasible references, anisotropic limits and motions.
@@ -15,6 +18,13 @@ def controller_inputs(n_ticks: int = 10_000, seed: int = 0, n: int = 3) -> dict[
     ``f_max`` is drawn per tick with one axis down to a third of the others; ``f_ref`` lies inside
     the box; ``v`` is dominated by one axis on half of the ticks; the demand spans 1 % to 10× the
     physical limit, so that limited and unlimited PCs both get tested.
+
+    Each tick also has a joint-port geometry (its own random stream, so the inputs above do not
+    depend on it): a Jacobian ``J = U diag(σ) Vᵀ`` (random rotations, ``σ`` in 0.04–0.10 m,
+    condition number <= 2.5, the order of the Delta's), read as ``f_ref = Jᵀ f_wall``; the pull
+    direction ``g = J⁻¹ f_wall = (JᵀJ)⁻¹ f_ref``; and the inertia
+    ``M = 1.4e-3·I + m_h JᵀJ`` kg·m² (armature plus a handle mass ``m_h`` of 0.3–0.8 kg, the
+    device alone to the device with the hand: eigenvalues about 1.9e-3 to 9.4e-3 kg·m²).
     """
     rng = np.random.default_rng(seed)
     f_max = rng.uniform(5.0, 15.0, (n_ticks, n))
@@ -30,7 +40,24 @@ def controller_inputs(n_ticks: int = 10_000, seed: int = 0, n: int = 3) -> dict[
     energy = -np.maximum(limit, 1e-9) * np.exp(rng.uniform(np.log(0.01), np.log(10.0), n_ticks))
     # the physical limit of each tick (haptic_gym.passivity.physical_limit, vectorized)
     limit = np.minimum(-energy, np.maximum(0.0, limit))
-    return {"f_ref": f_ref, "v": v, "energy": energy, "f_max": f_max, "limit": limit}
+    geo = np.random.default_rng([seed, 1])
+    u, _ = np.linalg.qr(geo.normal(size=(n_ticks, n, n)))
+    w, _ = np.linalg.qr(geo.normal(size=(n_ticks, n, n)))
+    sigma = geo.uniform(0.04, 0.10, (n_ticks, n))
+    jac = np.einsum("kij,kj,klj->kil", u, sigma, w)
+    jtj = np.einsum("kji,kjl->kil", jac, jac)
+    pull_dir = np.linalg.solve(jtj, f_ref[..., None])[..., 0]
+    hand = geo.uniform(0.3, 0.8, n_ticks)
+    inertia = BENCH_ARMATURE * np.eye(n) + hand[:, None, None] * jtj
+    return {
+        "f_ref": f_ref,
+        "v": v,
+        "energy": energy,
+        "f_max": f_max,
+        "limit": limit,
+        "pull_dir": pull_dir,
+        "inertia": inertia,
+    }
 
 
 def _empty_call_ns(reps: int = 200_000) -> float:
@@ -46,30 +73,63 @@ def _empty_call_ns(reps: int = 200_000) -> float:
 def bench_controllers(n_ticks: int = 10_000, seed: int = 0, qp_ticks: int | None = None) -> str:
     """Time every built-in controller's ``step`` and score its dissipation on a fixed input set.
 
+    PCs with ``uses_geometry`` get each tick's geometry (:func:`controller_inputs`) through
+    ``set_geometry`` before ``step`` / ``dissipate``, as the loop will hand it; their µs/step
+    excludes that call, whose cost the footer gives. ``qp`` is scored twice: without geometry
+    (in-port no-pull, the yardstick of the other PCs) and with each tick's pull direction (the
+    yardstick of the geometry PCs: the same problem without the damper bound).
+
     Returns:
         A Markdown table: µs per ``step`` (3-DoF), the speed ratio to ``qp``, the mean share of
-        the physical limit dissipated, and the shares of ticks leaving the box or pulling.
+        the physical limit dissipated, that share over ``qp``'s on the same problem, and the
+        shares of ticks leaving the box, pulling in port coordinates, and pulling along the
+        tick's ``g`` (the Cartesian wall force, for a joint-port PC).
     """
     data = controller_inputs(n_ticks, seed)
     f_ref, v, energy, f_max = data["f_ref"], data["v"], data["energy"], data["f_max"]
-    limits = data["limit"]
+    limits, pull_dir, inertia = data["limit"], data["pull_dir"], data["inertia"]
     rows = []
     timings = {}
-    for name in BUILTIN:
-        pc = make_controller(name)
+    shares = {}
+    t_set = 0.0
+    for name in (*BUILTIN, "qp-geometry"):
+        pc = (
+            make_controller("qp", geometry=True) if name == "qp-geometry" else make_controller(name)
+        )
+        geometric = pc.uses_geometry
+        is_qp = name.startswith("qp")
         # Timing: step() over the recorded sequence (observer runs, outputs reused).
-        reps = n_ticks if name != "qp" else (qp_ticks or min(n_ticks, 1000))
+        reps = n_ticks if not is_qp else (qp_ticks or min(n_ticks, 1000))
         fr = [f_ref[k] for k in range(reps)]
         vv = [v[k] for k in range(reps)]
         fm = [f_max[k] for k in range(reps)]
+        gs = [pull_dir[k] for k in range(reps)]
+        ms = [inertia[k] for k in range(reps)]
         best = np.inf
-        for _ in range(3 if name != "qp" else 1):
+        t_geo = 0.0
+        if geometric:  # the set_geometry call alone, subtracted below
+            t_geo = np.inf
+            set_geometry = pc.set_geometry
+            for _ in range(3 if not is_qp else 1):
+                t0 = time.perf_counter()
+                for k in range(reps):
+                    set_geometry(gs[k], ms[k])
+                t_geo = min(t_geo, (time.perf_counter() - t0) / reps)
+            if not is_qp:
+                t_set = t_geo
+        for _ in range(3 if not is_qp else 1):
             pc.reset()
             step = pc.step
             t0 = time.perf_counter()
-            for k in range(reps):
-                step(fr[k], vv[k], fm[k])
-            best = min(best, (time.perf_counter() - t0) / reps)
+            if geometric:
+                set_geometry = pc.set_geometry
+                for k in range(reps):
+                    set_geometry(gs[k], ms[k])
+                    step(fr[k], vv[k], fm[k])
+            else:
+                for k in range(reps):
+                    step(fr[k], vv[k], fm[k])
+            best = min(best, (time.perf_counter() - t0) / reps - t_geo)
         timings[name] = best
         # The float kernel alone (what a loop holding plain floats pays), 3-DoF.
         kern = pc._k3
@@ -78,34 +138,54 @@ def bench_controllers(n_ticks: int = 10_000, seed: int = 0, qp_ticks: int | None
             for k in range(reps)
         ]
         t0 = time.perf_counter()
-        for a in args:
-            kern(*a)
-        t_kernel = (time.perf_counter() - t0) / reps
+        if geometric:
+            for k, a in enumerate(args):
+                set_geometry(gs[k], ms[k])
+                kern(*a)
+        else:
+            for a in args:
+                kern(*a)
+        t_kernel = (time.perf_counter() - t0) / reps - t_geo
         # Quality: pure dissipate() on the fixed energies.
         share = np.zeros(n_ticks)
         out = np.zeros(n_ticks, bool)
         pull = np.zeros(n_ticks, bool)
+        pull_g = np.zeros(n_ticks, bool)
         for k in range(n_ticks):
+            if geometric:
+                pc.set_geometry(pull_dir[k], inertia[k])
             r = pc.dissipate(f_ref[k], v[k], energy[k], f_max[k])
             share[k] = r.dissipated / limits[k] if limits[k] > 0 else 1.0
             out[k] = bool(np.any(np.abs(r.f_cmd) > f_max[k] * (1 + 1e-9)))
             pull[k] = float(r.f_cmd @ f_ref[k]) < -1e-9 * float(f_ref[k] @ f_ref[k])
-        rows.append((name, best * 1e6, t_kernel * 1e6, share.mean(), out.mean(), pull.mean()))
+            g = pull_dir[k]
+            pull_g[k] = float(r.f_cmd @ g) < -1e-9 * float(f_ref[k] @ g)
+        shares[name] = share.mean()
+        rows.append(
+            (name, geometric, best * 1e6, t_kernel * 1e6, share.mean(), out.mean(), pull.mean(),
+             pull_g.mean())
+        )  # fmt: skip
     t_qp = timings["qp"]
     lines = [
         f"PC benchmark: {n_ticks} seeded 3-DoF ticks (seed {seed}); time = best of runs of step()",
         "",
         "| controller | µs/step | µs/kernel (floats) | × faster than qp "
-        "| mean share of physical limit | ticks outside box | ticks pulling |",
-        "|---|---:|---:|---:|---:|---:|---:|",
+        "| mean share of physical limit | share of qp | ticks outside box | ticks pulling "
+        "| ticks pulling along g |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
-    for name, us, uk, share, out, pull in rows:
+    for name, geometric, us, uk, share, out, pull, pull_g in rows:
+        yard = shares["qp-geometry"] if geometric else shares["qp"]
+        label = f"{name} (g, M)" if geometric else name
         lines.append(
-            f"| {name} | {us:.2f} | {uk:.2f} | {t_qp * 1e6 / us:.0f} | {share:.3f} "
-            f"| {out:.1%} | {pull:.1%} |"
+            f"| {label} | {us:.2f} | {uk:.2f} | {t_qp * 1e6 / us:.0f} | {share:.3f} "
+            f"| {share / yard:.3f} | {out:.1%} | {pull:.1%} | {pull_g:.1%} |"
         )
     lines += [
         "",
+        "(g, M): the PC gets each tick's pull direction g = (JᵀJ)⁻¹ f_ref and inertia M through "
+        f"set_geometry, {t_set * 1e6:.2f} µs a call (not in µs/step); its share of qp is against "
+        "qp-geometry (qp with the same g), the others' against qp.",
         f"machine reference: one empty Python call = {_empty_call_ns():.0f} ns "
         "(the figures scale with it)",
     ]

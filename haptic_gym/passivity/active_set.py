@@ -114,14 +114,16 @@ class PrioritizedActiveSet(PassivityController):
     def __init__(self, mass: float = 2e-3, ts: float = 2e-4, observer: str = "displacement"):
         super().__init__(ts=ts, observer=observer)
         self.mass, _ = sampled_damper_cap(mass, self.ts)
-        self._geometry_changed()
+        self._geometry_changed(True)
 
     # ------------------------------------------------------------------ geometry
-    def _geometry_changed(self) -> None:
+    def _geometry_changed(self, inertia_changed: bool) -> None:
         g = self._pull
         self._g3 = g is not None and g.shape[0] == 3
         if self._g3:
             self._gx, self._gy, self._gz = g.tolist()  # type: ignore[union-attr]
+        if not inertia_changed:
+            return
         inertia = self._inertia
         if inertia is None or isinstance(inertia, float):
             w = 1.0 / (self.mass if inertia is None else inertia)
@@ -250,6 +252,14 @@ class PrioritizedActiveSet(PassivityController):
         floor = gf if gf < 0.0 else 0.0
         keep = slack = gg > VV_REST
         fr0 = fr1 = fr2 = True
+        # the whole-force bound's state: qd = dᵀM⁻¹d and pd = -v·d, kept up to date per step
+        qd = (
+            w00 * d0 * d0
+            + w11 * d1 * d1
+            + w22 * d2 * d2
+            + 2.0 * (w01 * d0 * d1 + w02 * d0 * d2 + w12 * d1 * d2)
+        )
+        pd = diss / ts
         for _ in range(6):  # <= 3 saturations, 2 switches, 1 last step
             if demand <= 0.0:
                 break
@@ -280,28 +290,24 @@ class PrioritizedActiveSet(PassivityController):
             z1 = w01 * u0 + w11 * u1 + w12 * u2
             z2 = w02 * u0 + w12 * u1 + w22 * u2
             su = u0 * z0 + u1 * z1 + u2 * z2
+            r = d0 * z0 + d1 * z1 + d2 * z2
             da = demand / (ts * uu)
             t = 2.0 * uu / (ts * su)
             if da > t:
                 da = t
-            # room left in the whole-force bound (damper_room, inlined)
-            qd = (
-                w00 * d0 * d0
-                + w11 * d1 * d1
-                + w22 * d2 * d2
-                + 2.0 * (w01 * d0 * d1 + w02 * d0 * d2 + w12 * d1 * d2)
-            )
-            b = ts * (d0 * z0 + d1 * z1 + d2 * z2) + uu
-            h = ts * qd + 2.0 * (v0 * d0 + v1 * d1 + v2 * d2)
+            # room left in the whole-force bound (damper_room), only when da would break it
+            b = ts * r + uu
+            h = ts * qd - 2.0 * pd
             if h > 0.0:
                 h = 0.0
-            root = sqrt(b * b - ts * su * h)
-            if b >= 0.0:
-                t = (b + root) / (ts * su)
-            else:
-                t = -h / (root - b) if root - b > 0.0 else 0.0
-            if da > t:
-                da = t
+            if (ts * su * da - 2.0 * b) * da + h > 0.0:
+                root = sqrt(b * b - ts * su * h)
+                if b >= 0.0:
+                    t = (b + root) / (ts * su)
+                else:
+                    t = -h / (root - b) if root - b > 0.0 else 0.0
+                if da > t:
+                    da = t
             # box ratio test on the free axes (first minimum, as the numpy path)
             hit = -1
             best = _INF
@@ -336,6 +342,8 @@ class PrioritizedActiveSet(PassivityController):
             d0 -= da * u0
             d1 -= da * u1
             d2 -= da * u2
+            qd += (da * su - 2.0 * r) * da
+            pd += da * uu
             gained = ts * da * uu
             diss += gained
             demand -= gained
@@ -412,6 +420,9 @@ class PrioritizedActiveSet(PassivityController):
         keep = gg > VV_REST  # stage 2: u ⟂ g, so g·c stays as stage 1 left it
         slack = keep  # stage 3 still to come: spend g·c - floor
         free = np.ones(n, bool)
+        # the whole-force bound's state: qd = dᵀM⁻¹d and pd = -v·d, kept up to date per step
+        qd = float(d @ mv(d))
+        pd = diss / ts
         for _ in range(n + 3):  # <= n saturations, 2 switches, 1 last step
             if demand <= 0.0:
                 break
@@ -436,7 +447,8 @@ class PrioritizedActiveSet(PassivityController):
             su = float(u @ mu)
             da = demand / (ts * uu)
             da = min(da, 2.0 * uu / (ts * su))
-            da = min(da, damper_room(float(d @ mv(d)), -float(v @ d), float(d @ mu), su, uu, ts))
+            r = float(d @ mu)
+            da = min(da, damper_room(qd, pd, r, su, uu, ts))
             hit = -1
             nz = np.flatnonzero(free & (u != 0.0))
             if nz.size:
@@ -455,6 +467,8 @@ class PrioritizedActiveSet(PassivityController):
                     lands = True
             c = c - da * u
             d = d - da * u
+            qd += (da * su - 2.0 * r) * da
+            pd += da * uu
             gained = ts * da * uu
             diss += gained
             demand -= gained

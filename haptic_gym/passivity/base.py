@@ -159,17 +159,18 @@ class PassivityController:
                 and pull_dir.shape == buf.shape
                 and pull_dir.dtype == np.float64
             ):
-                s = float(np.dot(pull_dir, pull_dir))
-                if s - s != 0.0:
+                if sum(pull_dir.tolist()) * 0.0 != 0.0:  # inf or nan somewhere (or overflow)
                     _as_vector("pull_dir", pull_dir)  # raises, naming the entry
                 np.copyto(buf, pull_dir)
             else:
                 self._pull = _as_vector("pull_dir", pull_dir).copy()
-        if inertia is not KEEP:
+        changed = inertia is not KEEP
+        if changed:
             self._inertia = self._checked_inertia(inertia)
-        self._geometry_changed()
+        self._geometry_changed(changed)
 
     def _checked_inertia(self, inertia: object) -> np.ndarray | float | None:
+        """The inertia to store: None, a float, or the kept buffer holding a validated copy."""
         if inertia is None:
             return None
         if isinstance(inertia, (int, float)) and not isinstance(inertia, bool):
@@ -186,28 +187,22 @@ class PassivityController:
             ) from exc
         if a.ndim != 2 or a.shape[0] != a.shape[1] or a.shape[0] == 0:
             raise ValueError(f"inertia must be a square (n, n) matrix, got shape {a.shape}")
-        buf = self._inertia
-        if not (isinstance(buf, np.ndarray) and buf.shape == a.shape):
-            buf = np.empty(a.shape)
-        np.copyto(buf, a)
-        n = a.shape[0]
-        if n == 3:  # floats: no temporary arrays on the per-tick path
-            m00, m01, m02, m10, m11, m12, m20, m21, m22 = buf.ravel().tolist()
+        if a.shape[0] == 3:  # floats: no temporary arrays on the per-tick path
+            m00, m01, m02, m10, m11, m12, m20, m21, m22 = a.ravel().tolist()
+            finite = (m00 + m01 + m02 + m10 + m11 + m12 + m20 + m21 + m22) * 0.0 == 0.0
             top = max(abs(m00), abs(m11), abs(m22), abs(m01), abs(m02), abs(m12))
             asym = max(abs(m01 - m10), abs(m02 - m20), abs(m12 - m21))
-            finite = (m00 + m01 + m02 + m10 + m11 + m12 + m20 + m21 + m22) * 0.0 == 0.0
-            minor2 = m00 * m11 - m01 * m10
             det = m00 * (m11 * m22 - m12 * m21) - m01 * (m10 * m22 - m12 * m20)
             det += m02 * (m10 * m21 - m11 * m20)
-            spd = m00 > 0.0 and minor2 > 0.0 and det > 0.0
+            spd = m00 > 0.0 and m00 * m11 - m01 * m10 > 0.0 and det > 0.0  # Sylvester
         else:
-            top = float(np.max(np.abs(buf))) if np.isfinite(buf).all() else math.inf
-            finite = top < math.inf
-            asym = float(np.max(np.abs(buf - buf.T))) if finite else 0.0
+            finite = bool(np.isfinite(a).all())
+            top = float(np.max(np.abs(a))) if finite else math.inf
+            asym = float(np.max(np.abs(a - a.T))) if finite else 0.0
             spd = finite
             if finite:
                 try:
-                    np.linalg.cholesky(buf)
+                    np.linalg.cholesky(a)
                 except np.linalg.LinAlgError:
                     spd = False
         if not finite:
@@ -216,10 +211,18 @@ class PassivityController:
             raise ValueError(f"inertia must be symmetric, got {a.tolist()!r}")
         if not spd:
             raise ValueError(f"inertia must be positive definite, got {a.tolist()!r}")
+        buf = self._inertia
+        if not (isinstance(buf, np.ndarray) and buf.shape == a.shape):
+            buf = np.empty(a.shape)
+        np.copyto(buf, a)
         return buf
 
-    def _geometry_changed(self) -> None:
-        """Called after :meth:`set_geometry` stored new values; PCs derive what they need."""
+    def _geometry_changed(self, inertia_changed: bool) -> None:
+        """Called after :meth:`set_geometry` stored new values; PCs derive what they need.
+
+        Args:
+            inertia_changed: Whether the call set (or cleared) the inertia too.
+        """
 
     # ------------------------------------------------------------------ pure
     def dissipate(
