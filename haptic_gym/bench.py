@@ -176,7 +176,11 @@ def bench_controllers(n_ticks: int = 10_000, seed: int = 0, qp_ticks: int | None
     ]
     for name, geometric, us, uk, share, out, pull, pull_g in rows:
         yard = shares["qp-geometry"] if geometric else shares["qp"]
-        label = f"{name} (g, M)" if geometric else name
+        label = (
+            name
+            if not geometric
+            else (f"{name} (g)" if name.startswith("qp") else f"{name} (g, M)")
+        )
         lines.append(
             f"| {label} | {us:.2f} | {uk:.2f} | {t_qp * 1e6 / us:.0f} | {share:.3f} "
             f"| {share / yard:.3f} | {out:.1%} | {pull:.1%} | {pull_g:.1%} |"
@@ -185,7 +189,8 @@ def bench_controllers(n_ticks: int = 10_000, seed: int = 0, qp_ticks: int | None
         "",
         "(g, M): the PC gets each tick's pull direction g = (JᵀJ)⁻¹ f_ref and inertia M through "
         f"set_geometry, {t_set * 1e6:.2f} µs a call (not in µs/step); its share of qp is against "
-        "qp-geometry (qp with the same g), the others' against qp.",
+        "qp-geometry (qp with the same g; no damper bound), the others' against qp. "
+        "'ticks pulling' is f_ref·c < 0 in port coordinates, 'along g' the Cartesian wall force.",
         f"machine reference: one empty Python call = {_empty_call_ns():.0f} ns "
         "(the figures scale with it)",
     ]
