@@ -324,3 +324,15 @@ def test_geometry_of_another_dimension_is_refused_at_use(name):
         pc.set_geometry(None, np.eye(2))
         with pytest.raises(ValueError, match="inertia is 2x2 but the port has n = 3"):
             pc.dissipate(*args)
+
+
+def test_bench_scores_the_geometry_pc_against_qp_with_the_same_pull_direction():
+    from haptic_gym.bench import bench_controllers
+
+    table = bench_controllers(n_ticks=40, qp_ticks=5)
+    assert "| share of qp |" in table and "| ticks pulling along g |" in table
+    row = next(line for line in table.splitlines() if line.startswith(f"| {NAME} (g, M) |"))
+    cells = [x.strip() for x in row.strip("|").split("|")]
+    assert cells[6] == "0.0%" and cells[8] == "0.0%"  # never outside the box, never pulls along g
+    assert 0.0 < float(cells[5]) <= 1.0 + 1e-9  # never above qp on the same problem
+    assert any(line.startswith("| qp-geometry (g) |") for line in table.splitlines())
