@@ -29,7 +29,7 @@ TRAJECTORY_CASES = (
     ("none-ideal-joint", "none", "displacement", "joint", "ideal", 100),
     ("box-ideal-joint", "prioritized-box", "displacement", "joint", "ideal", 100),
     ("box-realistic-joint", "prioritized-box", "displacement", "joint", "realistic", 100),
-    ("sampled-ideal-cartesian", "prioritized-box-sampled", "displacement", "cartesian", "ideal", 100),
+    ("sampled-ideal-cart", "prioritized-box-sampled", "displacement", "cartesian", "ideal", 100),
     ("normlim-power-joint", "norm-limited", "power", "joint", "ideal", 100),
 )
 TRAJECTORY_FIELDS = ("q", "tau_applied", "energy_true")

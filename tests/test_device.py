@@ -160,3 +160,36 @@ def test_kinematics_rejects_bad_geometry() -> None:
         DeltaKinematics(0.09, 0.03, 0.12, -0.2)
     with pytest.raises(ValueError, match="three legs"):
         DeltaKinematics(0.09, 0.03, 0.12, 0.2, leg_angles=(0.0, 1.0))
+
+
+def test_reduced_inertia_predicts_the_response_to_a_torque_impulse() -> None:
+    """Gᵀ M G is the inertia the actuated joints feel: a short torque pulse from rest, with no
+    hand and no gravity, gives ``Δq̇ = M⁻¹ τ Δt`` on the three hinges."""
+    from haptic_gym.device.model import DeltaDevice
+
+    dev = DeltaDevice()
+    m = dev.model
+    m.opt.timestep = 1e-5
+    m.dof_damping[:] = 0.0
+    m.body_mass[dev.body_hand] = 1e-9
+    m.jnt_stiffness[:] = 0.0
+    dev.assemble((0.01, -0.005, -0.16))
+    minv = np.linalg.inv(dev.reduced_inertia(include_hand=True))
+    base = list(dev.dadr_base)
+    for j in range(3):
+        dev.assemble((0.01, -0.005, -0.16))
+        dev.data.ctrl[:] = 0.0
+        dev.data.ctrl[j] = 0.05  # N·m
+        for _ in range(10):  # 0.1 ms: the configuration barely moves
+            mujoco.mj_step(m, dev.data)
+        measured = dev.data.qvel[base] / (0.05 * 1e-4)
+        np.testing.assert_allclose(measured, minv[:, j], rtol=0.02, atol=0.02 * np.abs(minv).max())
+    # the device alone is lighter than device + hand, and matches the measured joint inertia
+    from haptic_gym.world.hand import HandImpedance
+
+    dev = DeltaDevice()
+    dev.set_hand(HandImpedance())  # 0.5 kg on the handle
+    dev.assemble((0.0, 0.0, -0.15))
+    alone = np.linalg.eigvalsh(dev.reduced_inertia())
+    assert 2.5e-3 < alone.min() and alone.max() < 4e-3  # kg·m² (FACTS: 3.3e-3)
+    assert np.all(np.linalg.eigvalsh(dev.reduced_inertia(include_hand=True)) > alone.max())

@@ -6,10 +6,9 @@ from __future__ import annotations
 import json
 import math
 
+import golden_cases as gc
 import numpy as np
 import pytest
-
-import golden_cases as gc
 
 
 def _load(path):

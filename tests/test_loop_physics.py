@@ -154,3 +154,33 @@ def test_loop_rejects_bad_configuration() -> None:
         HapticLoop(pc, sensing="noisy")
     with pytest.raises(ValueError, match="encoder_cpr"):
         HapticLoop(pc, sensing={"encoder_cpr": -4096})
+
+
+@pytest.mark.parametrize("port", ["joint", "cartesian"])
+def test_geometry_pc_never_pulls_in_the_walls_frame(port: str) -> None:
+    """The loop hands a PC with ``uses_geometry`` the pull direction ``g = J⁻¹ f_wall`` (joint
+    port) and the device's inertia: prioritized-active-set then keeps every joint inside its
+    limit and never pulls into the wall, where prioritized-box (g = f_ref in joint space)
+    pulls on a share of the contact ticks."""
+    out = {}
+    for name in ("prioritized-active-set", "prioritized-box"):
+        loop = HapticLoop(make_controller(name), wall=Wall(height=WALL, active=True), port=port)
+        loop.reset(position=(0.0, 0.0, WALL + 0.002), target=(0.01, 0.0, WALL - 0.06))
+        loop.enable_trace(5000)
+        for k in range(250):
+            if k == 100:
+                loop.set_target_velocity((0.05, 0.02, 0.0))
+            loop.run(20)
+        assert not loop.diverged
+        out[name] = (loop.trace, loop.tick_kind)
+    tr, kind = out["prioritized-active-set"]
+    assert kind == "python"  # a PC that reads the geometry runs through the Python tick
+    c = tr["contact"]
+    assert c.mean() > 0.5
+    pull = (tr["f_cmd_cart"][:, 2] < -1e-9) & c
+    assert pull.sum() == 0
+    if port == "joint":  # the joint port's box is the motors' (the Cartesian one is not)
+        assert np.all(np.abs(tr["tau_cmd"]) <= tr["tau_max"] * (1 + 1e-9))
+    box, _ = out["prioritized-box"]
+    if port == "joint":
+        assert ((box["f_cmd_cart"][:, 2] < -1e-9) & box["contact"]).sum() > 0

@@ -150,6 +150,7 @@ class DeltaDevice:
         ] + [self.body_platform]
         #: The model's own viscous damping of the actuated hinges (N·m·s/rad).
         self.model_joint_damping = tuple(float(m.dof_damping[a]) for a in self.dadr_base)
+        self._scratch: mujoco.MjData | None = None
         self.set_gravity_balanced(gravity_balanced)
 
     # ------------------------------------------------------------------ geometry
@@ -207,6 +208,41 @@ class DeltaDevice:
         for k, a in enumerate(self.dadr_base):
             m.dof_frictionloss[a] = float(coulomb)
             m.dof_damping[a] = self.model_joint_damping[k] if viscous is None else float(viscous)
+
+    def reduced_inertia(self, include_hand: bool = False) -> np.ndarray:
+        """The closed chain's inertia seen at the three actuated joints (kg·m², 3×3, SPD).
+
+        ``Gᵀ M G``, with ``M`` MuJoCo's joint-space mass matrix (rotor armature included) at the
+        current configuration and ``G`` the map from the actuated joints' velocities to all
+        joints' velocities that keeps the loops closed (from the equality constraints'
+        Jacobian: ``G = [I; -J_p⁻¹ J_a]`` over the passive joints). Without the hand
+        (``include_hand=False``, the default) the hand body's mass on the handle is taken out:
+        what is left is the device's own inertia, a lower bound of what a damper meets whatever
+        the grasp (a sampled damper ``α <= 2m/Ts`` sized on it stays stable). Computed on a
+        scratch ``MjData`` (about 30 µs): call it at the operator rate, not in the tick.
+        """
+        m, d = self.model, self.data
+        if self._scratch is None:
+            self._scratch = mujoco.MjData(m)
+        sd = self._scratch
+        sd.qpos[:] = d.qpos
+        sd.qvel[:] = 0.0
+        mujoco.mj_forward(m, sd)
+        nv = m.nv
+        full = np.zeros((nv, nv))
+        mujoco.mj_fullM(m, sd, full)
+        rows = sd.efc_type[: sd.nefc] == mujoco.mjtConstraint.mjCNSTR_EQUALITY
+        jc = sd.efc_J[: sd.nefc * nv].reshape(sd.nefc, nv)[rows]
+        act = list(self.dadr_base)
+        passive = [i for i in range(nv) if i not in act]
+        g = np.zeros((nv, 3))
+        g[act, [0, 1, 2]] = 1.0
+        g[passive] = -np.linalg.solve(jc[:, passive], jc[:, act])
+        out = g.T @ full @ g
+        if not include_hand:
+            slides = g[list(self.dadr_slide)]
+            out -= float(m.body_mass[self.body_hand]) * (slides.T @ slides)
+        return 0.5 * (out + out.T)
 
     def set_hand(self, hand: HandImpedance) -> None:
         """Write the operator's hand into the model: its mass rides on the handle (body

@@ -55,7 +55,7 @@ from haptic_gym.loop.trace import EXCESS_TOL, PULL_TOL
 if TYPE_CHECKING:
     from haptic_gym.loop.core import HapticLoop, RunStats
 
-__all__ = ["lsq_coefficients", "run_python"]
+__all__ = ["lsq_coefficients", "port_inertia", "run_python"]
 
 
 def lsq_coefficients(window: int, ts: float) -> list[float]:
@@ -63,6 +63,22 @@ def lsq_coefficients(window: int, ts: float) -> list[float]:
     samples ``ts`` apart (``i`` = age in ticks; rad → rad/s)."""
     nw = window
     return [(0.5 * (nw - 1) - i) * 12.0 / (nw * (nw * nw - 1)) / ts for i in range(nw)]
+
+
+def port_inertia(loop: HapticLoop) -> np.ndarray:
+    """The device's own inertia in the loop's port coordinates at the encoders' configuration.
+
+    Joint port: :meth:`~haptic_gym.device.model.DeltaDevice.reduced_inertia` (kg·m²);
+    Cartesian port: ``Λ = J⁻ᵀ M J⁻¹`` (kg) with ``J = A⁻¹ diag(b)``.
+    """
+    m = loop.device.reduced_inertia()
+    if loop.port != "cartesian":
+        return m
+    q = loop.encoder_angles
+    r = fk_jac(q[0], q[1], q[2], loop.device.kin.consts)
+    a = np.array(r[3:12]).reshape(3, 3)
+    jinv = a / np.array(r[12:15])[:, None]  # J⁻¹ = diag(1/b) A
+    return jinv.T @ m @ jinv
 
 
 def run_python(loop: HapticLoop, n: int) -> tuple[RunStats, str]:
@@ -122,6 +138,14 @@ def run_python(loop: HapticLoop, n: int) -> tuple[RunStats, str]:
     il0, il1, il2 = 1.0 / lim0, 1.0 / lim1, 1.0 / lim2
     cart = loop.port == "cartesian"
     pc_step = loop.pc.step
+    # PCs that read the port geometry (uses_geometry): the pull direction every tick, the
+    # device's own inertia once per run (it changes with the configuration, slowly)
+    geo = bool(getattr(loop.pc, "uses_geometry", False))
+    if geo:
+        set_geo = loop.pc.set_geometry
+        gvec = np.zeros(3)
+        mg = memoryview(gvec)
+        set_geo(None, port_inertia(loop))
     fref, vv, fmax, dxa, fheld = (np.zeros(3) for _ in range(5))
     mf, mv, mm, md, mh = (memoryview(a) for a in (fref, vv, fmax, dxa, fheld))
     if not cart:
@@ -293,6 +317,15 @@ def run_python(loop: HapticLoop, n: int) -> tuple[RunStats, str]:
         yp = y
         zp = z
         # 7. passivity controller
+        if geo:
+            if fz != 0.0 and not cart:
+                # g = J⁻¹ f_wall: g·τ is the Cartesian force's component along the wall force
+                mg[0] = a02 / b0 * fz
+                mg[1] = a12 / b1 * fz
+                mg[2] = a22 / b2 * fz
+                set_geo(gvec)
+            else:
+                set_geo(None)  # Cartesian port: g = f_ref, the wall force itself
         res = pc_step(fref, vv, fmax, dxa, fheld)
         c0, c1, c2 = res.f_cmd.tolist()
         dissipated += res.dissipated

@@ -652,8 +652,8 @@ def kernel_spec(pc: object) -> tuple[int, np.ndarray, np.ndarray] | None:
         Python tick.
     """
     pc_id = _CLASSES.get(type(pc))
-    if pc_id is None:
-        return None
+    if pc_id is None or getattr(pc, "uses_geometry", False):
+        return None  # no kernel, or it reads the port geometry (set_geometry): Python tick
     assert isinstance(pc, PassivityController)
     obs = pc.observer
     if type(obs) is not EnergyObserver or obs.ts != pc.ts:
