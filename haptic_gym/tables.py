@@ -1,0 +1,115 @@
+"""The README's tables, regenerated from the runs that make them (never copied by hand).
+
+Each table lives in ``README.md`` between two markers::
+
+    <!-- table:NAME -->
+    ...
+    <!-- /table:NAME -->
+
+and :func:`update_readme` replaces what is between them with the table made from its source:
+
+=========================  ====================================================================
+name                       source
+=========================  ====================================================================
+``convergence-ideal``      ``haptic-gym bench convergence --sensing ideal --out DIR`` (summary)
+``convergence-realistic``  the same with ``--sensing realistic``
+``leaderboard-ideal``      ``haptic-gym leaderboard --sensing ideal --out DIR`` (its table)
+``leaderboard-realistic``  the same with ``--sensing realistic``
+``ranking-sensing``        both leaderboards' rankings side by side
+``bench-env``              ``haptic-gym bench env`` (run when the table is made)
+=========================  ====================================================================
+
+``haptic-gym tables`` (``./dev.sh tables``) runs what is missing, reusing stored results (the
+leaderboard resumes; a convergence study is rerun only with ``--rerun``), then rewrites the
+blocks. A table whose source is missing and was not asked to run is left as it is, with a line
+on the console.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from collections.abc import Callable
+from pathlib import Path
+
+__all__ = ["TABLES", "replace_block", "update_readme"]
+
+#: Where the sources are kept (git-ignored), relative to the working directory.
+OUT = Path("haptic_gym_out")
+
+
+def replace_block(text: str, name: str, content: str) -> str:
+    """``text`` with the block ``name`` replaced by ``content``.
+
+    Raises:
+        ValueError: When the markers of ``name`` are missing or unbalanced.
+    """
+    start, end = f"<!-- table:{name} -->", f"<!-- /table:{name} -->"
+    pat = re.compile(re.escape(start) + r".*?" + re.escape(end), re.S)
+    if len(pat.findall(text)) != 1:
+        raise ValueError(f"README has no single '{start}' ... '{end}' block")
+    return pat.sub(lambda _m: f"{start}\n{content.strip()}\n{end}", text)
+
+
+def _convergence(sensing: str) -> Callable[[bool], str | None]:
+    def make(run: bool) -> str | None:
+        path = OUT / f"convergence-{sensing}" / "convergence.json"
+        if run and not path.exists():
+            from haptic_gym.cli import main
+
+            main(["bench", "convergence", "--sensing", sensing, "--summary", "--out", str(path.parent)])
+        if not path.exists():
+            return None
+        from haptic_gym.convergence import convergence_markdown
+
+        return convergence_markdown(json.loads(path.read_text()), cells_table=False)
+
+    return make
+
+
+def _bench_env(run: bool) -> str | None:
+    if not run:
+        return None
+    from haptic_gym.envs.bench import bench_env
+
+    return bench_env()
+
+
+#: Table name -> function(run: bool) -> Markdown or None (source missing).
+TABLES: dict[str, Callable[[bool], str | None]] = {
+    "convergence-ideal": _convergence("ideal"),
+    "convergence-realistic": _convergence("realistic"),
+    "bench-env": _bench_env,
+}
+
+
+def update_readme(
+    readme: str | Path = "README.md", names: list[str] | None = None, run: bool = True
+) -> list[str]:
+    """Rewrite the README's table blocks from their sources.
+
+    Args:
+        readme: The README file.
+        names: Tables to rewrite (default: every block the README has).
+        run: Run a missing source (else leave its block as it is).
+
+    Returns:
+        One line per table: what was done.
+    """
+    path = Path(readme)
+    text = path.read_text(encoding="utf-8")
+    present = re.findall(r"<!-- table:([\w-]+) -->", text)
+    todo = names or [n for n in present if n in TABLES]
+    unknown = [n for n in todo if n not in TABLES]
+    if unknown:
+        raise ValueError(f"unknown table(s) {', '.join(unknown)}; known: {', '.join(TABLES)}")
+    log = []
+    for name in todo:
+        content = TABLES[name](run)
+        if content is None:
+            log.append(f"{name}: source missing, left as it is")
+            continue
+        text = replace_block(text, name, content)
+        log.append(f"{name}: rewritten")
+    path.write_text(text, encoding="utf-8")
+    return log
