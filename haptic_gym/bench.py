@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 
-from haptic_gym.passivity import BUILTIN, make_controller
+from haptic_gym.passivity import BUILTIN, PassivityController, kernels, make_controller
 
 
 def controller_inputs(n_ticks: int = 10_000, seed: int = 0, n: int = 3) -> dict[str, np.ndarray]:
@@ -43,6 +43,26 @@ def _empty_call_ns(reps: int = 200_000) -> float:
     return (time.perf_counter() - t0) / reps * 1e9
 
 
+def _compiled_step_s(
+    pc: PassivityController, f_ref: np.ndarray, v: np.ndarray, f_max: np.ndarray
+) -> float | None:
+    """Seconds per ``pc_step`` inside a compiled loop, best of 3; None without a kernel."""
+    spec = kernels.kernel_spec(pc) if kernels.AVAILABLE else None
+    if spec is None:
+        return None
+    pc_id, params, state = spec
+    outs = np.zeros((f_ref.shape[0], kernels.OUT_SIZE))
+    run = kernels.pc_run
+    run(pc_id, params, state.copy(), f_ref[:1], v[:1], f_max[:1], outs[:1])  # compile / load
+    best = np.inf
+    for _ in range(3):
+        st = state.copy()
+        t0 = time.perf_counter()
+        run(pc_id, params, st, f_ref, v, f_max, outs)
+        best = min(best, (time.perf_counter() - t0) / f_ref.shape[0])
+    return best
+
+
 def bench_controllers(n_ticks: int = 10_000, seed: int = 0, qp_ticks: int | None = None) -> str:
     """Time every built-in controller's ``step`` and score its dissipation on a fixed input set.
 
@@ -71,6 +91,7 @@ def bench_controllers(n_ticks: int = 10_000, seed: int = 0, qp_ticks: int | None
                 step(fr[k], vv[k], fm[k])
             best = min(best, (time.perf_counter() - t0) / reps)
         timings[name] = best
+        t_compiled = _compiled_step_s(pc, f_ref[:reps], v[:reps], f_max[:reps])
         # The float kernel alone (what a loop holding plain floats pays), 3-DoF.
         kern = pc._k3
         args = [
@@ -90,18 +111,21 @@ def bench_controllers(n_ticks: int = 10_000, seed: int = 0, qp_ticks: int | None
             share[k] = r.dissipated / limits[k] if limits[k] > 0 else 1.0
             out[k] = bool(np.any(np.abs(r.f_cmd) > f_max[k] * (1 + 1e-9)))
             pull[k] = float(r.f_cmd @ f_ref[k]) < -1e-9 * float(f_ref[k] @ f_ref[k])
-        rows.append((name, best * 1e6, t_kernel * 1e6, share.mean(), out.mean(), pull.mean()))
+        rows.append(
+            (name, best * 1e6, t_kernel * 1e6, t_compiled, share.mean(), out.mean(), pull.mean())
+        )
     t_qp = timings["qp"]
     lines = [
         f"PC benchmark: {n_ticks} seeded 3-DoF ticks (seed {seed}); time = best of runs of step()",
         "",
-        "| controller | µs/step | µs/kernel (floats) | × faster than qp "
+        "| controller | µs/step | µs/kernel (floats) | ns/step compiled | × faster than qp "
         "| mean share of physical limit | ticks outside box | ticks pulling |",
-        "|---|---:|---:|---:|---:|---:|---:|",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
-    for name, us, uk, share, out, pull in rows:
+    for name, us, uk, tc, share, out, pull in rows:
+        ns = "n/a" if tc is None else f"{tc * 1e9:.0f}"
         lines.append(
-            f"| {name} | {us:.2f} | {uk:.2f} | {t_qp * 1e6 / us:.0f} | {share:.3f} "
+            f"| {name} | {us:.2f} | {uk:.2f} | {ns} | {t_qp * 1e6 / us:.0f} | {share:.3f} "
             f"| {out:.1%} | {pull:.1%} |"
         )
     lines += [
@@ -109,4 +133,11 @@ def bench_controllers(n_ticks: int = 10_000, seed: int = 0, qp_ticks: int | None
         f"machine reference: one empty Python call = {_empty_call_ns():.0f} ns "
         "(the figures scale with it)",
     ]
+    if not kernels.AVAILABLE:
+        lines.append("compiled kernels: numba is not installed (pip install haptic-gym[fast])")
+    else:
+        lines.append(
+            "ns/step compiled: pc_step called from a compiled loop (kernels.pc_run), "
+            "after its first call (compilation, or loading the on-disk cache)"
+        )
     return "\n".join(lines)

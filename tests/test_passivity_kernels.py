@@ -30,7 +30,6 @@ needs_numba = pytest.mark.skipif(
 
 REL = 1e-12
 ABS = 1e-15
-EMPTY = np.empty(0)
 
 # Constructions that exercise every parameter a kernel takes (ts, mass/cap, observer form).
 CONFIGS = [
@@ -190,7 +189,7 @@ def test_step_sequences_match_python(name, observer, use_held, use_dx):
     rng = np.random.default_rng(7 + 3 * BUILTIN.index(name) + 2 * use_held + use_dx)
     pc = make_controller(name, observer=observer)
     pc.reset(-1e-3)  # start in demand, so the PC acts from the first tick
-    pc_id, params, state = K.kernel_spec(pc)
+    pc_id, params, state = K.kernel_spec(pc, dx_from_v=not use_dx)
     out = np.full(K.OUT_SIZE, np.nan)
     n = 1000
     f_ref, v, m, dx, f_held = _sequence(rng, n)
@@ -206,8 +205,8 @@ def test_step_sequences_match_python(name, observer, use_held, use_dx):
             f_ref[k],
             v[k],
             m,
-            EMPTY if d is None else d,
-            EMPTY if h is None else h,
+            dx[k],  # ignored under dx_from_v
+            state[1:4] if h is None else h,  # the last command: Python's f_held=None
             out,
         )
         assert st_ == K.OK
@@ -241,8 +240,8 @@ def test_kernel_spec_and_write_back_hand_over_mid_episode(name, observer):
             pc.step(f_ref[k], v[k], m)
             continue
         if k == 100:
-            pc_id, params, state = K.kernel_spec(pc)
-        assert K.pc_step(pc_id, params, state, f_ref[k], v[k], m, EMPTY, EMPTY, out) == K.OK
+            pc_id, params, state = K.kernel_spec(pc, dx_from_v=True)
+        assert K.pc_step(pc_id, params, state, f_ref[k], v[k], m, v[k], state[1:4], out) == K.OK
         if k == 199:
             K.write_back(pc, state, out)
             _assert_matches(out, pc._res, f_ref[k], m, "write_back's Dissipation")
@@ -251,19 +250,18 @@ def test_kernel_spec_and_write_back_hand_over_mid_episode(name, observer):
     np.testing.assert_allclose(pc._res.f_cmd, ref._res.f_cmd, rtol=1e-10, atol=1e-13)
 
 
-def test_observer_work_kernels_match_energy_observer():
+def test_observer_work_kernel_matches_energy_observer():
     rng = np.random.default_rng(3)
     for form in ("power", "displacement"):
         pc = make_controller("none", observer=form, ts=5e-4)
+        measured = K.kernel_spec(pc)[1]
+        from_v = K.kernel_spec(pc, dx_from_v=True)[1]
         for _ in range(500):
             f, v, dx, h = rng.standard_normal((4, 3)) * 10.0 ** rng.uniform(-3, 3, (4, 1))
-            if form == "power":
-                pairs = [(K.work_power(5e-4, f, v), pc.observer.work(f, v))]
-            else:
-                pairs = [
-                    (K.work_displacement(5e-4, v, dx, h), pc.observer.work(f, v, dx, h)),
-                    (K.work_displacement(5e-4, v, EMPTY, h), pc.observer.work(f, v, None, h)),
-                ]
+            pairs = [
+                (K.observer_work(measured, f, v, dx, h), pc.observer.work(f, v, dx, h)),
+                (K.observer_work(from_v, f, v, dx, h), pc.observer.work(f, v, None, h)),
+            ]
             scale = np.max(np.abs(np.r_[f, v, dx, h])) ** 2
             for k, p in pairs:
                 assert abs(k - p) <= 1e-14 * scale + ABS
@@ -277,7 +275,7 @@ def test_kernel_spec_maps_every_builtin_and_its_parameters():
         pc_id, params, state = K.kernel_spec(pc)
         assert pc_id == K.PC_IDS[name]
         assert params.shape == (K.PARAMS_SIZE,) and state.shape == (K.STATE_SIZE,)
-        assert params[0] == 1e-3 and params[1] == 1.0
+        assert params[0] == 1e-3 and params[1] == 1.0 and params[3] == 0.0
     pbs = make_controller("prioritized-box-sampled", mass=0.3, ts=1e-3)
     assert K.kernel_spec(pbs)[1][2] == pytest.approx(2 * 0.3 / 1e-3, rel=1e-15)
     assert K.kernel_spec(make_controller("prioritized-box"))[1][2] == np.inf
@@ -324,22 +322,24 @@ def test_kernel_spec_takes_a_copy_of_the_state():
         ([0.0, 0.0, 0.0], [0.0, np.inf, 0.0], [1.0, 1.0, 1.0]),
         ([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [1.0, 0.0, 1.0]),
         ([0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [1.0, np.inf, 1.0]),
-        ([0.0, 0.0], [0.0, 0.0], [1.0, 1.0]),  # not 3-DoF: the Python PC's general path
+        ([1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [1.0, -1.0, 1.0]),
     ],
 )
 def test_bad_input_is_reported_and_leaves_the_state_alone(f, v, m):
     f, v, m = (np.array(x, dtype=float) for x in (f, v, m))
     pc = make_controller("prioritized-box")
-    if f.shape == (3,):
-        with pytest.raises(ValueError):
-            copy.deepcopy(pc).step(f, v, m)
-    pc_id, params, state = K.kernel_spec(pc)
+    pc.reset(-1.0)
+    with pytest.raises(ValueError):
+        copy.deepcopy(pc).step(f, v, m)
+    with pytest.raises(ValueError):
+        pc.dissipate(f, v, -1.0, m)
+    pc_id, params, state = K.kernel_spec(pc, dx_from_v=True)
     before = state.copy()
-    out = np.zeros(K.OUT_SIZE)
-    assert K.pc_step(pc_id, params, state, f, v, m, EMPTY, EMPTY, out) == K.BAD_INPUT
-    assert K.pc_dissipate(pc_id, params, f, v, -1.0, m, out) == K.BAD_INPUT
+    out = np.arange(7.0)
+    assert K.pc_step(pc_id, params, state, f, v, m, v, state[1:4], out) == K.BAD_INPUT
     np.testing.assert_array_equal(state, before)
-    np.testing.assert_array_equal(out, 0.0)
+    np.testing.assert_array_equal(out, np.arange(7.0))
+    assert K.pc_dissipate(pc_id, params, f, v, -1.0, m, out) == K.BAD_INPUT
 
 
 @needs_numba
@@ -348,28 +348,50 @@ def test_pc_step_runs_inside_a_compiled_loop():
     import numba
 
     @numba.njit
-    def run(pc_id, params, state, f_ref, v, m, outs):
-        empty = np.empty(0)
+    def run(pc_id, params, state, f_ref, v, m, dx, outs):
         for k in range(f_ref.shape[0]):
-            if K.pc_step(pc_id, params, state, f_ref[k], v[k], m, empty, empty, outs[k]) != 0:
+            if K.pc_step(pc_id, params, state, f_ref[k], v[k], m, dx[k], state[1:4], outs[k]):
                 return k
         return -1
 
     rng = np.random.default_rng(5)
-    f_ref, v, m, _, _ = _sequence(rng, 1000)
+    f_ref, v, m, dx, _ = _sequence(rng, 1000)
     for name in ("prioritized-box", "qp"):
         pc = make_controller(name)
         pc.reset(-1e-3)
         pc_id, params, state = K.kernel_spec(pc)
         outs = np.zeros((1000, K.OUT_SIZE))
-        assert run(pc_id, params, state, f_ref, v, m, outs) == -1
+        assert run(pc_id, params, state, f_ref, v, m, dx, outs) == -1
         for k in range(1000):
-            _assert_matches(outs[k], pc.step(f_ref[k], v[k], m), f_ref[k], m, f"{name} {k}")
+            res = pc.step(f_ref[k], v[k], m, dx[k])
+            cond = _qp_conditioning(name, pc.ts, f_ref[k], v[k], res)
+            _assert_matches(outs[k], res, f_ref[k], m, f"{name} {k}", cond)
+        assert abs(state[0] - pc.energy) <= REL * abs(pc.energy) + ABS
+
+
+@pytest.mark.parametrize("observer", ["displacement", "power"])
+@pytest.mark.parametrize("name", BUILTIN)
+def test_pc_run_replays_python_step(name, observer):
+    rng = np.random.default_rng(17 + BUILTIN.index(name))
+    f_ref, v, m, _, _ = _sequence(rng, 500)
+    f_max = np.tile(m, (500, 1))
+    f_max[250] = -1.0  # bad input stops the replay there
+    pc = make_controller(name, observer=observer)
+    pc.reset(-1e-3)
+    pc_id, params, state = K.kernel_spec(pc)
+    outs = np.zeros((500, K.OUT_SIZE))
+    assert K.pc_run(pc_id, params, state, f_ref, v, f_max, outs) == 250
+    for k in range(250):
+        res = pc.step(f_ref[k], v[k], m)
+        cond = _qp_conditioning(name, pc.ts, f_ref[k], v[k], res)
+        _assert_matches(outs[k], res, f_ref[k], m, f"{name}/{observer} {k}", cond)
+    assert abs(state[0] - pc.energy) <= REL * abs(pc.energy) + ABS
+    np.testing.assert_array_equal(outs[250:], 0.0)
 
 
 @needs_numba
 def test_kernels_are_compiled_with_an_on_disk_cache():
     from numba.core.caching import FunctionCache
 
-    for fn in (K.pc_step, K.pc_dissipate, K.work_power, K.work_displacement):
+    for fn in (K.pc_step, K.pc_dissipate, K.pc_run, K.observer_work):
         assert isinstance(fn._cache, FunctionCache), f"{fn.__name__} is not cache=True"

@@ -13,14 +13,16 @@ into the Python PC after a compiled run so that the object stays truthful.
 Layouts (all float64, C-contiguous):
 
 * ``params`` (length :data:`PARAMS_SIZE`): ``[ts (s), power (1.0: power observer, 0.0:
-  displacement), alpha_cap (damping cap, port units; inf when none)]``. ``alpha_cap`` is
-  ``2·mass/ts`` for ``tdpa-sample-time`` and ``prioritized-box-sampled``, ``alpha_cap`` of the
-  instance for ``prioritized-box`` (inf), and unused (inf) by the others.
-* ``state`` (length :data:`STATE_SIZE`): ``[energy (J), f_held_0, f_held_1, f_held_2]``: the
-  observer's energy and the command of the last tick (N or N·m), the force the displacement
-  observer charges when the caller passes no ``f_held``.
-* ``out`` (length >= :data:`OUT_SIZE`): ``[f_cmd_0, f_cmd_1, f_cmd_2, energy, dissipated,
-  alpha, alpha_o]``, the fields of :class:`~haptic_gym.passivity.Dissipation`.
+  displacement), alpha_cap (damping cap, port units; inf when none), dx_from_v (1.0: the
+  displacement observer charges ``Ts·f_held·v`` as Python's ``step`` does with ``dx=None``;
+  0.0: ``f_held·dx`` with the measured ``dx``)]``. ``alpha_cap`` is ``2·mass/ts`` for
+  ``tdpa-sample-time`` and ``prioritized-box-sampled``, the instance's ``alpha_cap`` for
+  ``prioritized-box`` (inf), and unused (inf) by the others.
+* ``state`` (length :data:`STATE_SIZE`): ``[energy (J), f_cmd_0, f_cmd_1, f_cmd_2]``: the
+  observer's energy and the last tick's command (N or N·m); pass ``state[1:4]`` as ``f_held``
+  for Python's ``f_held=None``.
+* ``out`` (length :data:`OUT_SIZE`): ``[f_cmd_0, f_cmd_1, f_cmd_2, energy, dissipated, alpha,
+  alpha_o]``, the fields of :class:`~haptic_gym.passivity.Dissipation`.
 
 numba is optional (``pip install haptic-gym[fast]``). Without it this module still imports and
 :func:`kernel_spec`/:func:`write_back` work, the kernels run as plain (slow) Python, and
@@ -107,7 +109,7 @@ _CLASSES: dict[type, int] = {
     QPController: 8,
 }
 
-PARAMS_SIZE = 3
+PARAMS_SIZE = 4
 STATE_SIZE = 4
 OUT_SIZE = 7
 #: Status codes of :func:`pc_step` and :func:`pc_dissipate`.
@@ -324,22 +326,28 @@ def _clip_at(r, a, m, lam, c):
 
 
 @_njit
-def _project_knapsack(r, a, beta, m, c):
-    """Three-axis ``qp._project_knapsack``: writes ``c``, returns ``λ`` (inf: infeasible)."""
+def _project_knapsack(r, a, beta, m, c, bps):
+    """Three-axis ``qp._project_knapsack``: writes ``c``, returns ``λ`` (inf: infeasible).
+
+    ``bps`` is scratch for the (up to 6) breakpoints, kept sorted by insertion; a repeated
+    breakpoint changes nothing in the walk.
+    """
     _clip_at(r, a, m, 0.0, c)
     p0 = _dot3(a, c)
     if p0 <= beta:
         return 0.0
-    bps = np.empty(6)
     n = 0
     for i in range(3):
         if a[i] != 0.0:
             for bound in (m[i], -m[i]):
                 lam = (r[i] - bound) / a[i]
                 if lam > 0.0 and lam != _INF:
-                    bps[n] = lam
+                    j = n
+                    while j > 0 and bps[j - 1] > lam:
+                        bps[j] = bps[j - 1]
+                        j -= 1
+                    bps[j] = lam
                     n += 1
-    bps = np.sort(bps[:n])  # a repeated breakpoint changes nothing in the walk below
     lam0 = 0.0
     for j in range(n):
         lam1 = bps[j]
@@ -356,15 +364,15 @@ def _project_knapsack(r, a, beta, m, c):
 
 
 @_njit
-def _pull(mu, f, g, a, beta, m, r, c):
+def _pull(mu, f, g, a, beta, m, r, c, bps):
     for i in range(3):
         r[i] = f[i] + mu * g[i]
-    _project_knapsack(r, a, beta, m, c)
+    _project_knapsack(r, a, beta, m, c, bps)
     return _dot3(g, c)
 
 
 @_njit
-def _brent_pull(hi, f, g, a, beta, m, r, c):
+def _brent_pull(hi, f, g, a, beta, m, r, c, bps):
     """Root in ``μ ∈ [0, hi]`` of the pull, by scipy's brentq iteration (xtol 1e-14, rtol 1e-13)."""
     xtol = 1e-14
     rtol = 1e-13
@@ -374,8 +382,8 @@ def _brent_pull(hi, f, g, a, beta, m, r, c):
     fblk = 0.0
     spre = 0.0
     scur = 0.0
-    fpre = _pull(xpre, f, g, a, beta, m, r, c)
-    fcur = _pull(xcur, f, g, a, beta, m, r, c)
+    fpre = _pull(xpre, f, g, a, beta, m, r, c, bps)
+    fcur = _pull(xcur, f, g, a, beta, m, r, c, bps)
     if fpre == 0.0:
         return xpre
     if fcur == 0.0:
@@ -418,7 +426,7 @@ def _brent_pull(hi, f, g, a, beta, m, r, c):
             xcur += scur
         else:
             xcur += delta if sbis > 0.0 else -delta
-        fcur = _pull(xcur, f, g, a, beta, m, r, c)
+        fcur = _pull(xcur, f, g, a, beta, m, r, c, bps)
     raise RuntimeError("qp kernel: the pull's root did not converge in 100 Brent iterations")
 
 
@@ -446,16 +454,17 @@ def _qp(ts, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
     beta = ts * fv - target * (1.0 - 1e-12)
     c = np.empty(3)
     r = np.empty(3)
-    lam = _project_knapsack(f, a, beta, m, c)
+    bps = np.empty(6)
+    lam = _project_knapsack(f, a, beta, m, c, bps)
     if lam != _INF and _dot3(g, c) < 0.0:
         hi_mu = 1.0
-        while _pull(hi_mu, f, g, a, beta, m, r, c) < 0.0 and hi_mu < 1e30:
+        while _pull(hi_mu, f, g, a, beta, m, r, c, bps) < 0.0 and hi_mu < 1e30:
             hi_mu *= 8.0
-        if _pull(hi_mu, f, g, a, beta, m, r, c) >= 0.0:
-            mu = _brent_pull(hi_mu, f, g, a, beta, m, r, c)
+        if _pull(hi_mu, f, g, a, beta, m, r, c, bps) >= 0.0:
+            mu = _brent_pull(hi_mu, f, g, a, beta, m, r, c, bps)
             for i in range(3):
                 r[i] = f[i] + mu * g[i]
-            lam = _project_knapsack(r, a, beta, m, c)
+            lam = _project_knapsack(r, a, beta, m, c, bps)
         else:
             lam = _INF
     if lam == _INF:
@@ -496,14 +505,13 @@ def _qp(ts, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
 
 
 @_njit
-def _k3(pc_id, params, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
-    ts = params[0]
+def _k3(pc_id, ts, cap, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
     if pc_id == 0:
         return _none(f0, f1, f2, v0, v1, v2, e, m0, m1, m2)
     if pc_id == 1:
         return _tdpa(ts, _INF, False, f0, f1, f2, v0, v1, v2, e, m0, m1, m2)
     if pc_id == 2:
-        return _tdpa(ts, params[2], False, f0, f1, f2, v0, v1, v2, e, m0, m1, m2)
+        return _tdpa(ts, cap, False, f0, f1, f2, v0, v1, v2, e, m0, m1, m2)
     if pc_id == 3:
         return _tdpa(ts, _INF, True, f0, f1, f2, v0, v1, v2, e, m0, m1, m2)
     if pc_id == 4:
@@ -511,26 +519,62 @@ def _k3(pc_id, params, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
     if pc_id == 5:
         return _prioritized(ts, f0, f1, f2, v0, v1, v2, e, m0, m1, m2)
     if pc_id == 6 or pc_id == 7:
-        return _prioritized_box(ts, params[2], f0, f1, f2, v0, v1, v2, e, m0, m1, m2)
+        return _prioritized_box(ts, cap, f0, f1, f2, v0, v1, v2, e, m0, m1, m2)
     if pc_id == 8:
         return _qp(ts, f0, f1, f2, v0, v1, v2, e, m0, m1, m2)
     raise ValueError("pc kernel: unknown pc_id (expected 0..8, see PC_IDS)")
 
 
-@_njit
-def _bad_limits(m0, m1, m2):
-    return not (m0 > 0.0 and m1 > 0.0 and m2 > 0.0) or m0 + m1 + m2 == _INF
+# The array-facing entries below are straight-line code: numba's reference-count pruning only
+# removes the incref/decref of array arguments in functions without branches, and each kept
+# pair cost ~10-20 ns here (a 3-DoF call went from ~170 ns to ~20). All the branching is
+# in scalar functions.
 
 
 @_njit
-def _write_out(out, c0, c1, c2, e, diss, a, ao):
-    out[0] = c0
-    out[1] = c1
-    out[2] = c2
-    out[3] = e
-    out[4] = diss
-    out[5] = a
-    out[6] = ao
+def _observe(power, dx_from_v, ts, f0, f1, f2, v0, v1, v2, d0, d1, d2, h0, h1, h2):
+    if power:
+        return ts * (f0 * v0 + f1 * v1 + f2 * v2)
+    if dx_from_v:
+        return ts * (h0 * v0 + h1 * v1 + h2 * v2)
+    return h0 * d0 + h1 * d1 + h2 * d2
+
+
+@_njit
+def _finite_inputs(x, m0, m1, m2):
+    """``x`` (a sum of every input) is finite and the limits are finite and > 0."""
+    return not (x - x != 0.0 or not (m0 > 0.0 and m1 > 0.0 and m2 > 0.0) or m0 + m1 + m2 == _INF)
+
+
+@_njit
+def _dissipate_core(pc_id, ts, cap, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
+    if not _finite_inputs(f0 + f1 + f2 + v0 + v1 + v2 + e, m0, m1, m2):
+        return BAD_INPUT, f0, f1, f2, e, 0.0, 0.0, 0.0
+    if e >= 0.0:
+        return OK, f0, f1, f2, e, 0.0, 0.0, 0.0
+    c0, c1, c2, diss, a, ao = _k3(pc_id, ts, cap, f0, f1, f2, v0, v1, v2, e, m0, m1, m2)
+    return OK, c0, c1, c2, e, diss, a, ao
+
+
+@_njit
+def _step_core(
+    pc_id, ts, power, dx_from_v, cap, state, f0, f1, f2, v0, v1, v2, m0, m1, m2, dx, held, old
+):
+    """One tick on scalars; returns ``(status, new state (4), new out (7))``."""
+    s0 = state[0]
+    d0, d1, d2 = dx
+    h0, h1, h2 = held
+    w = _observe(power, dx_from_v, ts, f0, f1, f2, v0, v1, v2, d0, d1, d2, h0, h1, h2)
+    if not _finite_inputs(f0 + f1 + f2 + v0 + v1 + v2 + w, m0, m1, m2):
+        return BAD_INPUT, state, old
+    e = s0 - w
+    if e < 0.0:
+        c0, c1, c2, diss, a, ao = _k3(pc_id, ts, cap, f0, f1, f2, v0, v1, v2, e, m0, m1, m2)
+        e_after = e + diss if power else e
+    else:
+        c0, c1, c2, diss, a, ao = f0, f1, f2, 0.0, 0.0, 0.0
+        e_after = e
+    return OK, (e_after, c0, c1, c2), (c0, c1, c2, e, diss, a, ao)
 
 
 @_njit
@@ -539,46 +583,67 @@ def pc_dissipate(pc_id, params, f_ref, v, energy, f_max, out):
 
     Args:
         pc_id: Kernel id (:data:`PC_IDS`).
-        params: float64 ``[ts, power, alpha_cap]`` (see the module docstring).
+        params: float64 ``[ts, power, alpha_cap, dx_from_v]`` (see the module docstring).
         f_ref: float64[3], reference force (N or N·m).
         v: float64[3], velocity (m/s or rad/s).
         energy: Observer energy (J); the PC acts only when it is negative.
         f_max: float64[3], per-axis limit (N or N·m), entries > 0.
-        out: float64[>= 7], receives ``[f_cmd (3), energy, dissipated, alpha, alpha_o]``.
+        out: float64[7], receives ``[f_cmd (3), energy, dissipated, alpha, alpha_o]``.
 
     Returns:
-        :data:`OK`, or :data:`BAD_INPUT` (non-finite value, a limit <= 0, arrays not of length
-        3) with ``out`` untouched; the Python ``dissipate`` names the bad value.
+        :data:`OK`, or :data:`BAD_INPUT` (a non-finite value or a limit <= 0; ``out`` then
+        holds ``f_ref`` and nothing dissipated); the Python ``dissipate`` names the bad value.
+        Lengths are not checked (compiled callers allocate them): pass exactly these.
     """
-    if f_ref.shape[0] != 3 or v.shape[0] != 3 or f_max.shape[0] != 3 or out.shape[0] < 7:
-        return BAD_INPUT
-    f0, f1, f2 = f_ref[0], f_ref[1], f_ref[2]
-    v0, v1, v2 = v[0], v[1], v[2]
-    m0, m1, m2 = f_max[0], f_max[1], f_max[2]
-    s = f0 + f1 + f2 + v0 + v1 + v2 + energy
-    if s - s != 0.0 or _bad_limits(m0, m1, m2):
-        return BAD_INPUT
-    if energy >= 0.0:
-        _write_out(out, f0, f1, f2, energy, 0.0, 0.0, 0.0)
-        return OK
-    c0, c1, c2, diss, a, ao = _k3(pc_id, params, f0, f1, f2, v0, v1, v2, energy, m0, m1, m2)
-    _write_out(out, c0, c1, c2, energy, diss, a, ao)
-    return OK
+    status, c0, c1, c2, e, diss, a, ao = _dissipate_core(
+        pc_id,
+        params[0],
+        params[2],
+        f_ref[0],
+        f_ref[1],
+        f_ref[2],
+        v[0],
+        v[1],
+        v[2],
+        energy,
+        f_max[0],
+        f_max[1],
+        f_max[2],
+    )
+    out[0] = c0
+    out[1] = c1
+    out[2] = c2
+    out[3] = e
+    out[4] = diss
+    out[5] = a
+    out[6] = ao
+    return status
 
 
 @_njit
-def work_power(ts, f_ref, v):
-    """Power-form observer work of one tick, ``Ts·f_ref·v`` (J); ``EnergyObserver.work``."""
-    return ts * (f_ref[0] * v[0] + f_ref[1] * v[1] + f_ref[2] * v[2])
+def observer_work(params, f_ref, v, dx, f_held):
+    """The work ``EnergyObserver.work`` charges for one tick (J), in the form ``params`` names.
 
-
-@_njit
-def work_displacement(ts, v, dx, f_held):
-    """Displacement-form observer work, ``f_held·dx`` (J), or ``Ts·f_held·v`` when ``dx`` is
-    empty (length 0); ``EnergyObserver.work``."""
-    if dx.shape[0] == 0:
-        return ts * (f_held[0] * v[0] + f_held[1] * v[1] + f_held[2] * v[2])
-    return f_held[0] * dx[0] + f_held[1] * dx[1] + f_held[2] * dx[2]
+    Power form: ``Ts·f_ref·v``. Displacement form: ``f_held·dx``, or ``Ts·f_held·v`` when
+    ``params[3]`` (dx_from_v) is 1. All vectors float64[3].
+    """
+    return _observe(
+        params[1] != 0.0,
+        params[3] != 0.0,
+        params[0],
+        f_ref[0],
+        f_ref[1],
+        f_ref[2],
+        v[0],
+        v[1],
+        v[2],
+        dx[0],
+        dx[1],
+        dx[2],
+        f_held[0],
+        f_held[1],
+        f_held[2],
+    )
 
 
 @_njit
@@ -587,62 +652,119 @@ def pc_step(pc_id, params, state, f_ref, v, f_max, dx, f_held, out):
 
     Args:
         pc_id: Kernel id (:data:`PC_IDS`).
-        params: float64 ``[ts, power, alpha_cap]``.
-        state: float64 ``[energy, f_held_0, f_held_1, f_held_2]``, updated in place.
+        params: float64 ``[ts, power, alpha_cap, dx_from_v]``.
+        state: float64 ``[energy, last f_cmd (3)]``, updated in place.
         f_ref: float64[3], reference force of this tick (N or N·m).
         v: float64[3], velocity of this tick (m/s or rad/s).
         f_max: float64[3], per-axis limit (N or N·m), entries > 0.
-        dx: float64[3], displacement since the last tick (m or rad), displacement form only;
-            an empty array means ``Ts·v``.
-        f_held: float64[3], force held over the last tick (N or N·m), displacement form only;
-            an empty array means the last command (``state[1:4]``).
-        out: float64[>= 7], receives ``[f_cmd (3), energy, dissipated, alpha, alpha_o]``.
+        dx: float64[3], displacement since the last tick (m or rad), displacement form;
+            ignored when ``params[3]`` (dx_from_v) is 1 (Python's ``dx=None``: ``Ts·v``).
+        f_held: float64[3], force held over the last tick (N or N·m), displacement form;
+            pass ``state[1:4]`` for Python's ``f_held=None`` (the last command).
+        out: float64[7], receives ``[f_cmd (3), energy, dissipated, alpha, alpha_o]``.
 
     Returns:
-        :data:`OK`, or :data:`BAD_INPUT` (non-finite value, a limit <= 0, wrong lengths) with
-        ``state`` and ``out`` untouched; the Python ``step`` then names the bad value.
+        :data:`OK`, or :data:`BAD_INPUT` (a non-finite value or a limit <= 0) with ``state``
+        and ``out`` unchanged; the Python ``step`` then names the bad value. Lengths are not
+        checked (compiled callers allocate them): pass exactly these.
     """
-    if f_ref.shape[0] != 3 or v.shape[0] != 3 or f_max.shape[0] != 3 or out.shape[0] < 7:
-        return BAD_INPUT
-    if (dx.shape[0] != 0 and dx.shape[0] != 3) or (f_held.shape[0] != 0 and f_held.shape[0] != 3):
-        return BAD_INPUT
+    status, st, o = _step_core(
+        pc_id,
+        params[0],
+        params[1] != 0.0,
+        params[3] != 0.0,
+        params[2],
+        (state[0], state[1], state[2], state[3]),
+        f_ref[0],
+        f_ref[1],
+        f_ref[2],
+        v[0],
+        v[1],
+        v[2],
+        f_max[0],
+        f_max[1],
+        f_max[2],
+        (dx[0], dx[1], dx[2]),
+        (f_held[0], f_held[1], f_held[2]),
+        (out[0], out[1], out[2], out[3], out[4], out[5], out[6]),
+    )
+    state[0] = st[0]
+    state[1] = st[1]
+    state[2] = st[2]
+    state[3] = st[3]
+    out[0] = o[0]
+    out[1] = o[1]
+    out[2] = o[2]
+    out[3] = o[3]
+    out[4] = o[4]
+    out[5] = o[5]
+    out[6] = o[6]
+    return status
+
+
+@_njit
+def pc_run(pc_id, params, state, f_ref, v, f_max, outs):
+    """``pc_step`` over a recorded sequence as Python's ``step(f_ref, v, f_max)`` (``dx = Ts·v``,
+    ``f_held`` the last command), all in compiled code: what a benchmark or a replay needs.
+
+    Args:
+        pc_id, params, state: As :func:`pc_step` (``params[3]`` is taken as 1); ``state`` is
+            updated in place.
+        f_ref, v, f_max: float64[n, 3], one row per tick.
+        outs: float64[n, 7], receives each tick's ``out``.
+
+    Returns:
+        -1 when every tick ran, else the index of the first tick with bad input (the ticks
+        before it ran).
+    """
     ts = params[0]
     power = params[1] != 0.0
-    f0, f1, f2 = f_ref[0], f_ref[1], f_ref[2]
-    v0, v1, v2 = v[0], v[1], v[2]
-    m0, m1, m2 = f_max[0], f_max[1], f_max[2]
-    if power:
-        w = work_power(ts, f_ref, v)
-    elif f_held.shape[0] == 0:
-        w = work_displacement(ts, v, dx, state[1:4])
-    else:
-        w = work_displacement(ts, v, dx, f_held)
-    s = f0 + f1 + f2 + v0 + v1 + v2 + w
-    if s - s != 0.0 or _bad_limits(m0, m1, m2):
-        return BAD_INPUT
-    e = state[0] - w
-    state[0] = e
-    if e < 0.0:
-        c0, c1, c2, diss, a, ao = _k3(pc_id, params, f0, f1, f2, v0, v1, v2, e, m0, m1, m2)
-        if power:
-            state[0] = e + diss
-    else:
-        c0, c1, c2, diss, a, ao = f0, f1, f2, 0.0, 0.0, 0.0
-    state[1] = c0
-    state[2] = c1
-    state[3] = c2
-    _write_out(out, c0, c1, c2, e, diss, a, ao)
-    return OK
+    cap = params[2]
+    st = (state[0], state[1], state[2], state[3])
+    first_bad = -1
+    for k in range(f_ref.shape[0]):
+        status, st, o = _step_core(
+            pc_id,
+            ts,
+            power,
+            True,
+            cap,
+            st,
+            f_ref[k, 0],
+            f_ref[k, 1],
+            f_ref[k, 2],
+            v[k, 0],
+            v[k, 1],
+            v[k, 2],
+            f_max[k, 0],
+            f_max[k, 1],
+            f_max[k, 2],
+            (0.0, 0.0, 0.0),
+            (st[1], st[2], st[3]),
+            (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        )
+        if status != OK:
+            first_bad = k
+            break
+        for i in range(7):
+            outs[k, i] = o[i]
+    state[0] = st[0]
+    state[1] = st[1]
+    state[2] = st[2]
+    state[3] = st[3]
+    return first_bad
 
 
 # ====================================================================== Python side
 
 
-def kernel_spec(pc: object) -> tuple[int, np.ndarray, np.ndarray] | None:
+def kernel_spec(pc: object, dx_from_v: bool = False) -> tuple[int, np.ndarray, np.ndarray] | None:
     """The kernel id, parameters and current state of a built-in PC, or ``None``.
 
     Args:
         pc: A passivity controller instance.
+        dx_from_v: Whether the displacement observer charges ``Ts·f_held·v`` (Python's
+            ``step`` without ``dx``) instead of the measured ``dx`` passed to :func:`pc_step`.
 
     Returns:
         ``(pc_id, params, state)`` (float64 arrays of :data:`PARAMS_SIZE` and
@@ -664,7 +786,7 @@ def kernel_spec(pc: object) -> tuple[int, np.ndarray, np.ndarray] | None:
         cap = float(pc.alpha_cap)  # type: ignore[attr-defined]
     else:
         cap = _INF
-    params = np.array([pc.ts, 1.0 if obs.power else 0.0, cap])
+    params = np.array([pc.ts, 1.0 if obs.power else 0.0, cap, 1.0 if dx_from_v else 0.0])
     state = np.zeros(STATE_SIZE)
     state[0] = obs.energy
     if pc._held is None:  # else the last tick had another dimension: nothing held in 3-D
