@@ -137,7 +137,7 @@ def bench_controllers(n_ticks: int = 10_000, seed: int = 0, qp_ticks: int | None
         lines.append("compiled kernels: numba is not installed (pip install haptic-gym[fast])")
     else:
         lines.append(
-            "ns/step compiled: pc_step called from a compiled loop (kernels.pc_run), "
-            "after its first call (compilation, or loading the on-disk cache)"
+            "ns/step compiled: the step kernel replayed in compiled code (kernels.pc_run), "
+            "timed after its first call (compilation, or loading the on-disk cache)"
         )
     return "\n".join(lines)

@@ -28,12 +28,13 @@ numba is optional (``pip install haptic-gym[fast]``). Without it this module sti
 :func:`kernel_spec`/:func:`write_back` work, the kernels run as plain (slow) Python, and
 :data:`AVAILABLE` is ``False``: a loop should then run its Python tick.
 
-Compilation is cached on disk (``cache=True``): numba writes the cache to a ``__pycache__``
-folder next to this file when that folder is writable (an editable or user install), otherwise
-to a per-user folder (``~/.cache/numba`` style, from numba's user-wide locator); the
-environment variable ``NUMBA_CACHE_DIR`` overrides both. The cache is keyed on this file's
-modification time, which is why the constants shared with ``base.py`` are copied here and
-checked at import rather than read from there.
+Compilation (about 10 s for every kernel, on first call) is cached on disk (``cache=True``):
+numba writes ``*.nbi``/``*.nbc`` files to the ``__pycache__`` folder next to this file when
+that folder is writable (a source checkout, an editable or a user install), otherwise to the
+user's cache folder (``~/.cache/numba/...`` on Linux); ``NUMBA_CACHE_DIR`` overrides both.
+Later processes load from it in well under a second. The cache is keyed on this file's
+contents only (and the CPU): changes in other files are not seen, which is why the thresholds
+shared with ``base.py`` are copied here and checked at import rather than read from there.
 """
 
 from __future__ import annotations
