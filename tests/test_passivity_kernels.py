@@ -8,6 +8,7 @@ are about the compiled code itself skip.
 """
 
 import copy
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -395,3 +396,8 @@ def test_kernels_are_compiled_with_an_on_disk_cache():
 
     for fn in (K.pc_step, K.pc_dissipate, K.pc_run, K.observer_work):
         assert isinstance(fn._cache, FunctionCache), f"{fn.__name__} is not cache=True"
+    pc_id, params, state = K.kernel_spec(make_controller("tdpa"))
+    x = np.ones(3)
+    K.pc_step(pc_id, params, state, x, x, x, x, x, np.zeros(K.OUT_SIZE))
+    cache_dir = Path(K.pc_step._cache.cache_path)
+    assert list(cache_dir.glob("kernels.pc_step-*.nbi")), f"no pc_step index in {cache_dir}"
