@@ -84,7 +84,8 @@ def _qp_conditioning(name, ts, f_ref, v, res):
         return 0.0, 0.0
     nz = np.abs(v[v != 0.0])
     d = ts * np.linalg.norm(v) * (np.linalg.norm(f_ref) + np.linalg.norm(res.f_cmd))
-    return (d / (ts * nz.min()) if nz.size else 0.0), d
+    with np.errstate(over="ignore", divide="ignore"):  # a subnormal |v_i|: no bound at all
+        return (d / (ts * nz.min()) if nz.size else 0.0), d
 
 
 def _edge_tick(rng):
