@@ -57,7 +57,8 @@ def _convergence(sensing: str) -> Callable[[bool], str | None]:
         if run and not path.exists():
             from haptic_gym.cli import main
 
-            main(["bench", "convergence", "--sensing", sensing, "--summary", "--out", str(path.parent)])
+            out = str(path.parent)
+            main(["bench", "convergence", "--sensing", sensing, "--summary", "--out", out])
         if not path.exists():
             return None
         from haptic_gym.convergence import convergence_markdown

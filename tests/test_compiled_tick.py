@@ -50,7 +50,7 @@ def assert_same(a: dict, b: dict, rtol: float, atol: float) -> None:
 
 @pytest.mark.parametrize("port", ["joint", "cartesian"])
 @pytest.mark.parametrize("observer", ["displacement", "power"])
-@pytest.mark.parametrize("name", BUILTIN)
+@pytest.mark.parametrize("name", [n for n in BUILTIN if n in kernel.KERNEL_IDS])
 def test_compiled_equals_python(name: str, observer: str, port: str) -> None:
     lp, a, sa = episode("python", name, port, observer=observer)
     lc, b, sb = episode("compiled", name, port, observer=observer)

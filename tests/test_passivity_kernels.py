@@ -44,8 +44,14 @@ EXTRA = {
 }
 
 
+#: Built-in PCs that read the port geometry and have no kernel yet: they run through the
+#: Python tick (issue 13's kernel form is pending; this list must shrink, never grow).
+NO_KERNEL_YET = ("prioritized-active-set",)
+KERNEL_PCS = tuple(n for n in BUILTIN if n not in NO_KERNEL_YET)
+
+
 def _controllers():
-    for name in BUILTIN:
+    for name in KERNEL_PCS:
         for kw in CONFIGS + EXTRA.get(name, []):
             yield pytest.param(name, kw, id=f"{name}-{'-'.join(f'{k}={v}' for k, v in kw.items())}")
 
@@ -155,7 +161,7 @@ def test_dissipate_kernel_matches_python_on_edge_ticks(name, kw):
         _assert_matches(out, res, f, m, what, _qp_conditioning(name, pc.ts, f, v, res))
 
 
-@pytest.mark.parametrize("name", BUILTIN)
+@pytest.mark.parametrize("name", KERNEL_PCS)
 @given(tick=st.one_of(ticks(n=3), ticks(n=3, feasible=False)))
 def test_dissipate_kernel_matches_python_property(name, tick):
     f, v, e, m = tick
@@ -186,9 +192,9 @@ def _sequence(rng, n):
 @pytest.mark.parametrize("use_dx", [False, True], ids=["no-dx", "dx"])
 @pytest.mark.parametrize("use_held", [False, True], ids=["held-last", "held-given"])
 @pytest.mark.parametrize("observer", ["displacement", "power"])
-@pytest.mark.parametrize("name", BUILTIN)
+@pytest.mark.parametrize("name", KERNEL_PCS)
 def test_step_sequences_match_python(name, observer, use_held, use_dx):
-    rng = np.random.default_rng(7 + 3 * BUILTIN.index(name) + 2 * use_held + use_dx)
+    rng = np.random.default_rng(7 + 3 * KERNEL_PCS.index(name) + 2 * use_held + use_dx)
     pc = make_controller(name, observer=observer)
     pc.reset(-1e-3)  # start in demand, so the PC acts from the first tick
     pc_id, params, state = K.kernel_spec(pc, dx_from_v=not use_dx)
@@ -225,11 +231,11 @@ def test_step_sequences_match_python(name, observer, use_held, use_dx):
 
 
 @pytest.mark.parametrize("observer", ["displacement", "power"])
-@pytest.mark.parametrize("name", BUILTIN)
+@pytest.mark.parametrize("name", KERNEL_PCS)
 def test_kernel_spec_and_write_back_hand_over_mid_episode(name, observer):
     """Python ticks, then compiled ticks from kernel_spec's state, then Python again after
     write_back: the same as Python all along."""
-    rng = np.random.default_rng(11 + BUILTIN.index(name))
+    rng = np.random.default_rng(11 + KERNEL_PCS.index(name))
     f_ref, v, m, _, _ = _sequence(rng, 300)
     ref = make_controller(name, observer=observer)
     pc = make_controller(name, observer=observer)
@@ -270,9 +276,12 @@ def test_observer_work_kernel_matches_energy_observer():
 
 
 def test_kernel_spec_maps_every_builtin_and_its_parameters():
-    assert sorted(K.PC_IDS) == sorted(BUILTIN)
-    assert sorted(K.PC_IDS.values()) == list(range(len(BUILTIN)))
-    for name in BUILTIN:
+    assert sorted(K.PC_IDS) == sorted(KERNEL_PCS)
+    assert sorted(K.PC_IDS.values()) == list(range(len(KERNEL_PCS)))
+    for name in NO_KERNEL_YET:
+        assert K.kernel_spec(make_controller(name)) is None
+    assert K.kernel_spec(make_controller("qp", geometry=True)) is None  # reads g: Python tick
+    for name in KERNEL_PCS:
         pc = make_controller(name, ts=1e-3, observer="power")
         pc_id, params, state = K.kernel_spec(pc)
         assert pc_id == K.PC_IDS[name]
@@ -372,9 +381,9 @@ def test_pc_step_runs_inside_a_compiled_loop():
 
 
 @pytest.mark.parametrize("observer", ["displacement", "power"])
-@pytest.mark.parametrize("name", BUILTIN)
+@pytest.mark.parametrize("name", KERNEL_PCS)
 def test_pc_run_replays_python_step(name, observer):
-    rng = np.random.default_rng(17 + BUILTIN.index(name))
+    rng = np.random.default_rng(17 + KERNEL_PCS.index(name))
     f_ref, v, m, _, _ = _sequence(rng, 500)
     f_max = np.tile(m, (500, 1))
     f_max[250] = -1.0  # bad input stops the replay there

@@ -121,6 +121,8 @@ else:  # pragma: no cover - the loop does not call the kernel without numba
 
 
 kernel_spec = _pck.kernel_spec
+#: The PCs the compiled tick runs (their kernel ids).
+KERNEL_IDS = _pck.PC_IDS
 
 
 def supports(pc: object) -> bool:
