@@ -45,7 +45,7 @@ def test_limit_is_capped_at_the_demand_and_zero_without_demand():
 
 
 def test_benchmark_inputs_carry_the_oracles_limit():
-    from haptic_gym.bench import controller_inputs
+    from haptic_gym.passivity.inputs import controller_inputs
 
     d = controller_inputs(200, seed=3)
     for k in range(200):

@@ -1,11 +1,12 @@
 """Stand-ins for testing the leaderboard machinery without the physics.
 
 * :func:`fake_episode` has the signature of :func:`haptic_gym.scenarios.run_episode` and runs
-  the named controller for real, on a seeded synthetic input stream (``haptic_gym.bench``'s
-  anisotropic references and motions, one tick per 5 ms of ``duration``), then returns metrics
-  with the real names. It is deterministic, fast (about 1 ms per simulated second) and raises
-  like the real one: ``ValueError`` for unknown names, ``FloatingPointError`` for a controller
-  that returns a non-finite force.
+  the named controller for real, on a seeded synthetic input stream
+  (:func:`haptic_gym.passivity.inputs.controller_inputs`: anisotropic references and motions,
+  one tick per 5 ms of ``duration``), then returns metrics with the real names. It is
+  deterministic, fast (about 1 ms per simulated second) and raises like the real one:
+  ``ValueError`` for unknown names, ``FloatingPointError`` for a controller that returns a
+  non-finite force.
 * :func:`slow_fake_episode` sleeps ``$HAPTIC_GYM_FAKE_SLEEP`` s (default 0.1) first, so a test
   can kill a run halfway.
 * :class:`RaisingController` and :class:`NaNController` misbehave mid-episode, for the
@@ -25,6 +26,7 @@ import numpy as np
 
 from haptic_gym.passivity import PassivityController, make_controller
 from haptic_gym.passivity.controllers import TDPA
+from haptic_gym.passivity.inputs import controller_inputs
 from haptic_gym.passivity.result import Dissipation
 
 _TS = 2e-4  # s
@@ -61,8 +63,6 @@ def fake_episode(
         ValueError: for an unknown controller, scenario or device.
         FloatingPointError: if the controller returns a non-finite force.
     """
-    from haptic_gym.bench import controller_inputs
-
     t0 = time.perf_counter()
     scenarios, devices = _known()
     if scenario not in scenarios:
