@@ -51,11 +51,11 @@ def catalog_text() -> str:
     from haptic_gym.leaderboard.suite import list_suites
     from haptic_gym.operators.trained import list_agents
     from haptic_gym.passivity import list_controllers
-    from haptic_gym.scenarios import SCENARIOS
+    from haptic_gym.scenarios import scenario_names
 
     rows = [
         ("controllers", list_controllers(), " (or package.module:Class)"),
-        ("scenarios", list(SCENARIOS), ""),
+        ("scenarios", scenario_names(), ""),
         ("suites", list_suites(), " (or a suite .json)"),
         ("agents", list_agents(), " (run them with --scenario agent:<name>; rl extra)"),
     ]

@@ -4,28 +4,32 @@
 
 Besides the scripted scenarios, every shipped trained operator (``haptic_gym.agent_zoo``, see
 :mod:`haptic_gym.operators.trained`) is a scenario named ``agent:<name>``, with the device
-setting and episode length it was trained with. Listing them reads only the JSON model cards;
-running one needs the ``rl`` extra (torch, stable-baselines3).
+setting and episode length it was trained with. They are read from the model cards on first
+use (:func:`agent_scenarios`), never at import; running one needs the ``rl`` extra (torch,
+stable-baselines3).
+
+Envs are built with ``gym.make("HapticWall-v0", ...)``, the way users make them, so that what
+the leaderboard scores is what users get.
+
+Names are checked in one place: :func:`get_scenario` for scenarios,
+:func:`haptic_gym.device.settings.device_setting` for device settings (both through
+:func:`check_names`).
 """
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+# DEVICE_SETTINGS is re-exported: scenarios and device settings are named together
+from haptic_gym.device.settings import DEVICE_SETTINGS as DEVICE_SETTINGS
+from haptic_gym.device.settings import device_setting
+from haptic_gym.operators.rollout import rollout
 from haptic_gym.operators.scripted import make_operator
-
-#: Per-joint torque scales of the device settings (joint limits = scale × 2.24 N·m).
-DEVICE_SETTINGS: dict[str, tuple[float, float, float]] = {
-    "equal": (1.0, 1.0, 1.0),
-    # the paper's Experiment 2: joint 2 limited to a third
-    "weak-j2": (1.0, 1.0 / 3.0, 1.0),
-    # unequal motors, weakest on the joint the x-slide drives hardest
-    "weak-j1-strong-j3": (0.5, 1.0, 1.5),
-}
 
 
 @dataclass(frozen=True)
@@ -52,7 +56,8 @@ class Scenario:
     description: str = ""
 
 
-SCENARIOS: dict[str, Scenario] = {
+#: The scripted scenarios (those of suite-v0).
+SCRIPTED_SCENARIOS: dict[str, Scenario] = {
     s.name: s
     for s in (
         Scenario(
@@ -97,16 +102,18 @@ SCENARIOS: dict[str, Scenario] = {
 
 #: Prefix of the scenarios (and operators) that are shipped trained agents.
 AGENT_PREFIX = "agent:"
-#: The scripted scenarios alone (those of suite-v0).
-SCRIPTED_SCENARIOS: dict[str, Scenario] = dict(SCENARIOS)
 
 
-def _agent_scenarios() -> dict[str, Scenario]:
-    """``agent:<name>`` scenarios of the shipped agents (from their model cards)."""
-    try:
-        from haptic_gym.operators.trained import list_agents, shipped_card
-    except ImportError:  # pragma: no cover - the zoo ships with the package
-        return {}
+@functools.cache
+def agent_scenarios() -> dict[str, Scenario]:
+    """``agent:<name>`` scenarios of the shipped agents, read from their model cards once.
+
+    Returns:
+        ``{"agent:<name>": Scenario}`` with the device setting, episode length and operator
+        rate each agent was trained with.
+    """
+    from haptic_gym.operators.trained import list_agents, shipped_card
+
     out = {}
     for name in list_agents():
         card = shipped_card(name)
@@ -123,21 +130,45 @@ def _agent_scenarios() -> dict[str, Scenario]:
     return out
 
 
-SCENARIOS.update(_agent_scenarios())
+def scenario_names() -> list[str]:
+    """Every scenario name: the scripted ones, then ``agent:<name>`` for each shipped agent."""
+    return [*SCRIPTED_SCENARIOS, *agent_scenarios()]
+
+
+def __getattr__(name: str) -> Any:
+    # SCENARIOS (scripted + agents) is built on first use: importing this module reads no card
+    if name == "SCENARIOS":
+        table = {**SCRIPTED_SCENARIOS, **agent_scenarios()}
+        globals()["SCENARIOS"] = table
+        return table
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def get_scenario(name: str) -> Scenario:
-    """A scenario by name.
+    """A scenario by name (agent scenarios are read from their cards on first use).
 
     Raises:
         ValueError: for an unknown name, listing the known ones.
     """
-    try:
-        return SCENARIOS[name]
-    except KeyError:
+    sc = SCRIPTED_SCENARIOS.get(name) if isinstance(name, str) else None
+    if sc is None and isinstance(name, str) and name.startswith(AGENT_PREFIX):
+        sc = agent_scenarios().get(name)
+    if sc is None:
         raise ValueError(
-            f"unknown scenario {name!r}; known scenarios: {', '.join(SCENARIOS)}"
-        ) from None
+            f"unknown scenario {name!r}; known scenarios: {', '.join(scenario_names())}"
+        )
+    return sc
+
+
+def check_names(scenario: str, device: str | None = None) -> None:
+    """Refuse an unknown scenario or device-setting name (``device=None``: not checked).
+
+    Raises:
+        ValueError: naming the unknown value and listing the known ones.
+    """
+    get_scenario(scenario)
+    if device is not None:
+        device_setting(device)
 
 
 def make_scenario_env(
@@ -151,9 +182,12 @@ def make_scenario_env(
     """The env and operator of a scenario, before reset.
 
     Returns:
-        ``(env, operator)``; the env records its trace.
+        ``(env, operator)``: the env as ``gym.make`` returns it (wrapped; the
+        ``HapticWallEnv`` is ``env.unwrapped``), recording its trace.
     """
-    from haptic_gym.envs.haptic_wall import HapticWallEnv
+    import gymnasium as gym
+
+    from haptic_gym.envs import ENV_ID
 
     sc = get_scenario(scenario)
     if sc.operator.startswith(AGENT_PREFIX):  # before the env is built: torch must import
@@ -161,20 +195,19 @@ def make_scenario_env(
 
         require_extra("rl", f"scenario {scenario!r} (a trained agent)")
     dev = sc.device if device is None else device
-    if dev not in DEVICE_SETTINGS:
-        raise ValueError(f"unknown device setting {dev!r}; known: {', '.join(DEVICE_SETTINGS)}")
-    kw: dict[str, Any] = {"active_wall": True, "torque_scale": DEVICE_SETTINGS[dev]}
+    kw: dict[str, Any] = {"active_wall": True, "torque_scale": device_setting(dev)}
     kw.update(sc.env_kwargs)
     kw.update(env_overrides)
     kw["episode_seconds"] = sc.duration if duration is None else float(duration)
-    env = HapticWallEnv(controller=controller, observer=observer, record_trace=True, **kw)
+    env = gym.make(ENV_ID, controller=controller, observer=observer, record_trace=True, **kw)
     if sc.operator.startswith(AGENT_PREFIX):
         from haptic_gym.operators.trained import load_agent
 
         op = load_agent(sc.operator[len(AGENT_PREFIX) :], **sc.operator_kwargs)
     else:
+        base = env.unwrapped
         op = make_operator(
-            sc.operator, dt=env.dt, hand_stiffness=env.loop.hand.stiffness, **sc.operator_kwargs
+            sc.operator, dt=base.dt, hand_stiffness=base.loop.hand.stiffness, **sc.operator_kwargs
         )
     return env, op
 
@@ -196,40 +229,6 @@ def run_scenario(
     """
     env, op = make_scenario_env(controller, scenario, device, duration, observer, **env_overrides)
     return rollout(env, op, seed, progress=progress, label=scenario)
-
-
-def rollout(
-    env: Any, operator: Any, seed: int = 0, progress: bool = False, label: str = ""
-) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """One episode of ``operator`` in ``env`` (a ``HapticWallEnv`` recording its trace).
-
-    ``seed`` is split (``numpy.random.SeedSequence``) into the env's reset seed and the
-    operator's generator, so the two never share a stream. The env is closed afterwards.
-
-    Returns:
-        The per-tick trace and the last ``info``.
-    """
-    env_seed, op_seed = np.random.SeedSequence(int(seed)).generate_state(2)
-    obs, info = env.reset(seed=int(env_seed))
-    operator.reset(np.random.default_rng(int(op_seed)))
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=env.max_steps, unit="step", desc=label, leave=False)
-    state = None
-    for k in range(env.max_steps):
-        action, state = operator.predict(obs, state, k == 0, True)
-        obs, _r, terminated, truncated, info = env.step(action)
-        if bar is not None:
-            bar.update()
-        if terminated or truncated:
-            break
-    if bar is not None:
-        bar.close()
-    trace = env.loop.trace
-    env.close()
-    return trace, info
 
 
 def run_episode(

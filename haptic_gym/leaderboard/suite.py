@@ -38,8 +38,8 @@ class SuiteEntry:
     """One (scenario, device setting) cell of a suite.
 
     Attributes:
-        scenario: Scenario name (:data:`haptic_gym.scenarios.SCENARIOS`).
-        device: Device setting (:data:`haptic_gym.scenarios.DEVICE_SETTINGS`).
+        scenario: Scenario name (:func:`haptic_gym.scenarios.scenario_names`).
+        device: Device setting (:data:`haptic_gym.device.settings.DEVICE_SETTINGS`).
         duration: Episode length (s).
         seeds: Episode seeds, one episode per seed.
     """
@@ -199,13 +199,13 @@ class Suite:
         }
 
 
-def _known_names() -> tuple[Sequence[str], Sequence[str]] | None:
-    """Scenario and device-setting names, or ``None`` if the scenarios module is missing."""
-    try:
-        from haptic_gym.scenarios import DEVICE_SETTINGS, SCENARIOS
-    except ImportError:
-        return None
-    return list(SCENARIOS), list(DEVICE_SETTINGS)
+def _known_names() -> tuple[Sequence[str], Sequence[str]]:
+    """Scenario and device-setting names (:func:`haptic_gym.scenarios.scenario_names`,
+    :data:`haptic_gym.device.settings.DEVICE_SETTINGS`)."""
+    from haptic_gym.device.settings import DEVICE_SETTINGS
+    from haptic_gym.scenarios import scenario_names
+
+    return scenario_names(), list(DEVICE_SETTINGS)
 
 
 def validate_suite(
@@ -219,8 +219,7 @@ def validate_suite(
 
     Args:
         data: The parsed JSON.
-        scenarios: Known scenario names; taken from :mod:`haptic_gym.scenarios` when omitted
-            (and not checked if that module cannot be imported).
+        scenarios: Known scenario names; taken from :mod:`haptic_gym.scenarios` when omitted.
         devices: Known device settings, likewise.
         source: Where the data came from, for error messages.
         check_names: Refuse unknown scenario and device names (the runner passes ``False``
@@ -245,9 +244,7 @@ def validate_suite(
     if not isinstance(raw, list) or not raw:
         raise bad("'entries' must be a non-empty list")
     if check_names and scenarios is None and devices is None:
-        known = _known_names()
-        if known is not None:
-            scenarios, devices = known
+        scenarios, devices = _known_names()
     entries: list[SuiteEntry] = []
     seen: set[tuple[str, str]] = set()
     for i, e in enumerate(raw):

@@ -32,12 +32,6 @@ from haptic_gym.passivity.result import Dissipation
 _TS = 2e-4  # s
 
 
-def _known() -> tuple[Any, Any]:
-    from haptic_gym.scenarios import DEVICE_SETTINGS, SCENARIOS
-
-    return SCENARIOS, DEVICE_SETTINGS
-
-
 def fake_episode(
     controller: Any = "prioritized-box",
     scenario: str = "approach-hold",
@@ -63,18 +57,17 @@ def fake_episode(
         ValueError: for an unknown controller, scenario or device.
         FloatingPointError: if the controller returns a non-finite force.
     """
+    from haptic_gym.device.settings import device_setting
+    from haptic_gym.scenarios import check_names
+
     t0 = time.perf_counter()
-    scenarios, devices = _known()
-    if scenario not in scenarios:
-        raise ValueError(f"unknown scenario {scenario!r}")
     device = "equal" if device is None else device
-    if device not in devices:
-        raise ValueError(f"unknown device setting {device!r}")
+    check_names(scenario, device)
     pc = make_controller(controller)
     n = max(2, round((1.0 if duration is None else duration) / 5e-3))
     stream = zlib.crc32(f"{scenario}/{device}/{int(seed)}".encode())
     data = controller_inputs(n, seed=stream)
-    scale = np.asarray(devices[device], dtype=float)
+    scale = np.asarray(device_setting(device), dtype=float)
     f_max = data["f_max"] * scale
     f_ref = data["f_ref"] * scale
     v = data["v"]

@@ -38,10 +38,29 @@ def _check_controllers(names: list[str]) -> None:
 
 
 def _check_device(device: str | None) -> None:
-    from haptic_gym.scenarios import DEVICE_SETTINGS
+    from haptic_gym.device.settings import device_setting
 
-    if device is not None and device not in DEVICE_SETTINGS:
-        raise ConfigError(f"unknown device setting {device!r}; known: {', '.join(DEVICE_SETTINGS)}")
+    if device is not None:
+        try:
+            device_setting(device)
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
+
+
+def _scenario_scores(
+    scenario: str,
+    controller: str,
+    seeds: list[int],
+    device: str | None = None,
+    duration: float | None = 2.0,
+) -> dict[str, float]:
+    """Mean scores (:func:`~haptic_gym.operators.training.mean_scores`) of
+    :func:`haptic_gym.scenarios.run_episode` over ``seeds``; ``None``: the scenario's own
+    device setting or length (s)."""
+    from haptic_gym.operators.training import mean_scores
+    from haptic_gym.scenarios import run_episode
+
+    return mean_scores([run_episode(controller, scenario, int(s), device, duration) for s in seeds])
 
 
 def _weights(items: list[str]) -> dict[str, float]:
@@ -117,27 +136,28 @@ def _train(args: argparse.Namespace) -> int:
 
 def _eval(args: argparse.Namespace) -> int:
     from haptic_gym.operators.trained import load_operator
-    from haptic_gym.operators.training import evaluate_operator, scenario_scores
-    from haptic_gym.scenarios import AGENT_PREFIX, SCENARIOS
+    from haptic_gym.operators.training import evaluate_operator
+    from haptic_gym.scenarios import AGENT_PREFIX, scenario_names
 
     seeds = args.seeds
     pcs = args.controllers
     _check_controllers(pcs)
     _check_device(args.device)
     name = args.operator
-    if name not in SCENARIOS and AGENT_PREFIX + name in SCENARIOS:
+    known = scenario_names()
+    if name not in known and AGENT_PREFIX + name in known:
         name = AGENT_PREFIX + name
-    if name not in SCENARIOS and not Path(name).exists():
+    if name not in known and not Path(name).exists():
         raise ConfigError(
             f"unknown operator {name!r}: not a scenario, a shipped agent or an existing card "
-            f"or zip; scenarios: {', '.join(SCENARIOS)}"
+            f"or zip; scenarios: {', '.join(known)}"
         )
-    if name not in SCENARIOS or name.startswith(AGENT_PREFIX):
+    if name not in known or name.startswith(AGENT_PREFIX):
         require_extra("rl", "eval-operator of a trained agent or checkpoint")
     out = {}
-    if name in SCENARIOS:  # a scripted scenario or a shipped agent: run_episode
+    if name in known:  # a scripted scenario or a shipped agent: run_episode
         for pc in pcs:
-            out[pc] = scenario_scores(name, pc, seeds, args.device, args.duration)
+            out[pc] = _scenario_scores(name, pc, seeds, args.device, args.duration)
     else:  # a file: a card .json (safe) or an SB3 .zip (needs --trust-checkpoint)
         op = load_operator(name, trust=args.trust_checkpoint)
         for pc in pcs:

@@ -116,22 +116,21 @@ def env_config(
     Args:
         against: Passivity controller name.
         mode: Reward mode (``"adversarial"`` or ``"anisotropic"``).
-        device: Device setting (:data:`haptic_gym.scenarios.DEVICE_SETTINGS`).
+        device: Device setting (:data:`haptic_gym.device.settings.DEVICE_SETTINGS`).
         episode_seconds: Episode length (s).
         operator_rate: Operator rate (Hz).
         reward_weights: Reward-term weights (``None`` = the env's defaults).
     """
-    from haptic_gym.scenarios import DEVICE_SETTINGS
+    from haptic_gym.device.settings import device_setting
 
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
-    if device not in DEVICE_SETTINGS:
-        raise ValueError(f"unknown device setting {device!r}; known: {', '.join(DEVICE_SETTINGS)}")
+    scales = device_setting(device)
     return {
         "controller": against,
         "reward_mode": mode,
         "device": device,
-        "torque_scale": list(DEVICE_SETTINGS[device]),
+        "torque_scale": list(scales),
         "active_wall": True,
         "episode_seconds": float(episode_seconds),
         "operator_rate": float(operator_rate),
@@ -515,18 +514,21 @@ def evaluate_operator(
     Returns:
         The mean over seeds of :data:`SCORE_METRICS` plus ``diverged`` (share) and ``n``.
     """
-    from haptic_gym.envs.haptic_wall import HapticWallEnv
+    from haptic_gym.device.settings import device_setting
+    from haptic_gym.envs import ENV_ID
     from haptic_gym.metrics import summarize
-    from haptic_gym.scenarios import DEVICE_SETTINGS, rollout
+    from haptic_gym.operators.rollout import rollout
 
     card = getattr(operator, "card", None) or {}
     rate = float(card.get("env", {}).get("operator_rate", 250.0))
+    scales = device_setting(device)
     rows = []
     for s in seeds:
-        env = HapticWallEnv(
+        env = gym.make(
+            ENV_ID,
             controller=controller,
             active_wall=True,
-            torque_scale=DEVICE_SETTINGS[device],
+            torque_scale=scales,
             episode_seconds=duration,
             operator_rate=rate,
             record_trace=True,
@@ -535,36 +537,14 @@ def evaluate_operator(
         m = summarize(trace)
         m["diverged"] = float(bool(info.get("diverged", False)))
         rows.append(m)
-    return _mean_scores(rows)
+    return mean_scores(rows)
 
 
-def _mean_scores(rows: Sequence[dict[str, float]]) -> dict[str, float]:
+def mean_scores(rows: Sequence[dict[str, float]]) -> dict[str, float]:
+    """Mean over episodes of :data:`SCORE_METRICS` and ``diverged``, plus ``n`` (episodes)."""
     out = {k: float(np.mean([r[k] for r in rows])) for k in (*SCORE_METRICS, "diverged")}
     out["n"] = float(len(rows))
     return {k: (round(v, 6) if math.isfinite(v) else v) for k, v in out.items()}
-
-
-def scenario_scores(
-    scenario: str,
-    controller: str,
-    seeds: Sequence[int] = (0, 1, 2),
-    device: str | None = None,
-    duration: float | None = 2.0,
-) -> dict[str, float]:
-    """Mean :data:`SCORE_METRICS` of :func:`haptic_gym.scenarios.run_episode` over seeds.
-
-    Args:
-        scenario: Scenario name (scripted, or ``agent:<name>``).
-        controller: Passivity controller.
-        seeds: Episode seeds.
-        device: Device setting (``None`` = the scenario's).
-        duration: Episode length (s; ``None`` = the scenario's).
-    """
-    from haptic_gym.scenarios import run_episode
-
-    return _mean_scores(
-        [run_episode(controller, scenario, int(s), device, duration) for s in seeds]
-    )
 
 
 # ---------------------------------------------------------------------- benchmark
