@@ -22,12 +22,7 @@ import pytest
 from scipy import stats
 
 from haptic_gym.leaderboard.report import markdown_table, scores_json, write_reports
-from haptic_gym.leaderboard.runner import (
-    RESULTS_FILE,
-    ResultsStore,
-    record_key,
-    run_leaderboard,
-)
+from haptic_gym.leaderboard.runner import run_leaderboard
 from haptic_gym.leaderboard.scoring import (
     DEFAULT_SCORING,
     Stat,
@@ -35,6 +30,7 @@ from haptic_gym.leaderboard.scoring import (
     composite_score,
     rank_controllers,
 )
+from haptic_gym.leaderboard.store import RESULTS_FILE, ResultsStore, record_key
 from haptic_gym.leaderboard.suite import SuiteError, load_suite, validate_suite
 from haptic_gym.leaderboard.testing import fake_episode
 

@@ -6,7 +6,8 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from haptic_gym.leaderboard.runner import EpisodeFn, iter_local
+from haptic_gym.leaderboard.episode import EpisodeFn
+from haptic_gym.leaderboard.pool import iter_local
 from haptic_gym.leaderboard.suite import DEFAULT_SUITE, Episode, load_suite
 
 

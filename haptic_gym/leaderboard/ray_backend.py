@@ -1,6 +1,6 @@
 """Ray backend: the leaderboard's episodes as Ray tasks (``pip install haptic-gym[ray]``).
 
-Each episode is one task of :func:`haptic_gym.leaderboard.runner.run_one` (one CPU each), so a
+Each episode is one task of :func:`haptic_gym.leaderboard.episode.run_one` (one CPU each), so a
 record is the same, number for number, as with the local backend; the driver still writes the
 results file, so resume works the same. With ``address=None`` a local Ray instance is started
 (and stopped afterwards); with an address (``"ray://head:10001"``, ``"auto"``) the tasks go to
@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
 
-from haptic_gym.leaderboard.runner import EpisodeFn, _crash_record, run_one
+from haptic_gym.leaderboard.episode import EpisodeFn, crash_record, run_one
 
 
 def check_ray(address: str | None) -> None:
@@ -40,7 +40,7 @@ def iter_ray(
 
     Args:
         episodes: :meth:`~haptic_gym.leaderboard.suite.Episode.to_dict` forms.
-        episode_fn: See :func:`~haptic_gym.leaderboard.runner.resolve_episode_fn`.
+        episode_fn: See :func:`~haptic_gym.leaderboard.episode.resolve_episode_fn`.
         address: Ray cluster address; ``None`` starts a local instance.
         num_cpus: CPUs of a local instance (``None``: all); ignored with an address.
 
@@ -72,7 +72,7 @@ def iter_ray(
                 try:
                     yield ray.get(ref)
                 except Exception as exc:  # worker died or task lost: try again next run
-                    yield _crash_record(refs[ref], f"ray task failed: {type(exc).__name__}: {exc}")
+                    yield crash_record(refs[ref], f"ray task failed: {type(exc).__name__}: {exc}")
     finally:
         if started:
             ray.shutdown()

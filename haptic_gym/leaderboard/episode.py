@@ -1,0 +1,129 @@
+"""What one worker runs: one episode, turned into its record (never raises for a failing episode).
+
+The episode function is :func:`haptic_gym.scenarios.run_episode` unless a test or a study
+passes another (a callable or a ``"module:function"`` path).
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+import time
+import traceback
+from collections.abc import Callable, Mapping
+from datetime import datetime, timezone
+from typing import Any
+
+from haptic_gym.leaderboard.suite import Episode
+from haptic_gym.leaderboard.versions import package_versions
+
+EpisodeFn = Callable[..., Mapping[str, float]]
+
+
+def default_episode(**kwargs: Any) -> Mapping[str, float]:
+    """The real episode: :func:`haptic_gym.scenarios.run_episode`, imported in the worker."""
+    from haptic_gym.scenarios import run_episode
+
+    return run_episode(**kwargs)
+
+
+def resolve_episode_fn(spec: str | EpisodeFn | None) -> EpisodeFn:
+    """An episode function from a callable, a ``"module:function"`` path, or ``None`` (real).
+
+    Raises:
+        ValueError: for a path that cannot be imported or does not name a callable (one
+            line, from :func:`haptic_gym.validation.load_attr`).
+    """
+    if spec is None:
+        return default_episode
+    if callable(spec):
+        return spec
+    from haptic_gym.validation import load_attr
+
+    return load_attr(
+        str(spec),
+        "episode function",
+        _takes_episode_kwargs,
+        "a function taking controller, scenario, seed, device and duration keywords",
+    )
+
+
+def _takes_episode_kwargs(fn: object) -> bool:
+    if not callable(fn):
+        return False
+    try:
+        inspect.signature(fn).bind(controller="", scenario="", seed=0, device="", duration=1.0)
+    except (TypeError, ValueError):
+        return False
+    return True
+
+
+def _clean_metrics(m: Any) -> dict[str, float | None]:
+    if not isinstance(m, Mapping):
+        raise TypeError(f"episode function must return a dict of floats, got {type(m).__name__}")
+    out: dict[str, float | None] = {}
+    for k, v in m.items():
+        x = float(v)
+        out[str(k)] = x if math.isfinite(x) else None
+    return out
+
+
+def run_one(episode: Mapping[str, Any], episode_fn: str | EpisodeFn | None = None) -> dict:
+    """Run one episode and return its record; never raises for a failing episode.
+
+    Args:
+        episode: :meth:`Episode.to_dict` fields.
+        episode_fn: See :func:`resolve_episode_fn`.
+
+    Returns:
+        The record: the key fields, ``metrics`` (non-finite values as ``None``) or ``None``,
+        ``error`` (``"Type: message"``) and ``traceback`` or ``None``, ``versions``,
+        ``wall_time_s`` (s) and ``finished`` (UTC, ISO 8601).
+    """
+    ep = Episode.from_dict(episode)
+    t0 = time.perf_counter()
+    metrics: dict[str, float | None] | None = None
+    error = tb = None
+    try:
+        fn = resolve_episode_fn(episode_fn)
+        metrics = _clean_metrics(
+            fn(
+                controller=ep.controller,
+                scenario=ep.scenario,
+                seed=ep.seed,
+                device=ep.device,
+                duration=ep.duration,
+            )
+        )
+    except Exception as exc:  # the runner records it and goes on
+        error = f"{type(exc).__name__}: {exc}"
+        tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__)[-6:])
+    return {
+        **ep.to_dict(),
+        "metrics": metrics,
+        "error": error,
+        "traceback": tb,
+        "versions": package_versions(episode_fn),
+        "wall_time_s": time.perf_counter() - t0,
+        "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+    }
+
+
+def crash_record(ep: Mapping[str, Any], msg: str) -> dict[str, Any]:
+    """The record of an episode whose worker died: an error, marked ``transient`` (the
+    runner does not store it, so the next run tries again).
+
+    Args:
+        ep: :meth:`~haptic_gym.leaderboard.suite.Episode.to_dict` fields.
+        msg: What happened (one line).
+    """
+    return {
+        **ep,
+        "metrics": None,
+        "error": msg,
+        "traceback": None,
+        "versions": package_versions(),
+        "wall_time_s": 0.0,
+        "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "transient": True,  # not stored: the next run tries again
+    }
