@@ -16,6 +16,17 @@ from gymnasium import spaces
 from haptic_gym.device.actuators import TAU_MAX, Actuators
 from haptic_gym.device.model import INTEGRATORS, DeltaDevice
 from haptic_gym.device.options import device_options
+from haptic_gym.envs.observation import (
+    OBS_CONTACT,
+    OBS_FORCE,
+    OBS_FORCE_NORMAL,
+    OBS_HIGH,
+    OBS_LOW,
+    OBS_POS,
+    OBS_SIZE,
+    OBS_TARGET,
+    OBS_VEL,
+)
 from haptic_gym.loop import (
     DEFAULT_INTEGRATOR,
     DEFAULT_SUBSTEPS,
@@ -203,7 +214,8 @@ class HapticWallEnv(gym.Env):
     | 1 | target velocity y | ``max_target_speed`` |
     | 2 | target velocity z | ``max_target_speed`` |
 
-    **Observation space** ``Box(float64, (13,))``, what an operator could perceive:
+    **Observation space** ``Box(float64, (13,))``, what an operator could perceive (the layout
+    and bounds are :mod:`haptic_gym.envs.observation`'s, which the operators read):
 
     | index | observation | unit | bound |
     |---|---|---|---|
@@ -464,13 +476,11 @@ class HapticWallEnv(gym.Env):
         self.target_high = np.array([0.06, 0.06, -0.11])
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
-        hi = np.array([0.5] * 3 + [20.0] * 3 + [500.0] * 3 + [0.5] * 3 + [1.0])
-        lo = -hi
-        lo[12] = 0.0
+        lo, hi = OBS_LOW.copy(), OBS_HIGH.copy()
         self.observation_space = spaces.Box(lo, hi, dtype=np.float64)
         self._obs_low, self._obs_high = lo, hi
         self._steps = 0
-        self._last_obs = np.zeros(13)
+        self._last_obs = np.zeros(OBS_SIZE)
         self._prev_fn = 0.0
         self._prev_contact = False
         self._xy_mean: np.ndarray | None = None
@@ -536,8 +546,8 @@ class HapticWallEnv(gym.Env):
             self.loop.enable_trace(self.max_steps * self.ticks_per_step)
         self._steps = 0
         obs = self._observation()
-        self._prev_fn = float(obs[8])
-        self._prev_contact = bool(obs[12] > 0.5)
+        self._prev_fn = float(obs[OBS_FORCE_NORMAL])
+        self._prev_contact = bool(obs[OBS_CONTACT] > 0.5)
         self._xy_mean = None
         self._energy_floor = 0.0
         info = {"t": 0.0, "diverged": False, "energy_true": 0.0, "energy_obs": self.loop.pc.energy}
@@ -630,8 +640,8 @@ class HapticWallEnv(gym.Env):
         """
         loop, w, on = self.loop, self.reward_weights, self._mode_terms
         t = dict.fromkeys(REWARD_TERMS, 0.0)
-        contact = obs[12] > 0.5
-        fn = float(obs[8])
+        contact = obs[OBS_CONTACT] > 0.5
+        fn = float(obs[OBS_FORCE_NORMAL])
         if "violation" in on:
             t["violation"] = w["violation"] * (run.excess / (n * TS))
         e1 = loop.energy_true
@@ -662,7 +672,7 @@ class HapticWallEnv(gym.Env):
                     w["anisotropy"] * share * grade * min(1.0, qd[0] / ANISOTROPY_SPEED)
                 )
         if "diversity" in on and contact:
-            xy = obs[0:2]
+            xy = obs[OBS_POS][:2]
             if self._xy_mean is None:
                 self._xy_mean = xy.copy()
             d = float(np.hypot(*(xy - self._xy_mean)))
@@ -681,12 +691,12 @@ class HapticWallEnv(gym.Env):
     def _observation(self) -> np.ndarray:
         loop = self.loop
         x, xdot, f = loop.device_state()
-        obs = np.empty(13)
-        obs[0:3] = x
-        obs[3:6] = xdot
-        obs[6:9] = f
-        obs[9:12] = loop.target
-        obs[12] = 1.0 if loop.last_penetration > 0.0 else 0.0
+        obs = np.empty(OBS_SIZE)
+        obs[OBS_POS] = x
+        obs[OBS_VEL] = xdot
+        obs[OBS_FORCE] = f
+        obs[OBS_TARGET] = loop.target
+        obs[OBS_CONTACT] = 1.0 if loop.last_penetration > 0.0 else 0.0
         if not np.all(np.isfinite(obs)):
             return self._last_obs.copy()
         np.clip(obs, self._obs_low, self._obs_high, out=obs)

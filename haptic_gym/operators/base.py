@@ -6,12 +6,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-#: Observation layout of ``HapticWall-v0`` (see :class:`haptic_gym.envs.haptic_wall.HapticWallEnv`).
-OBS_POS = slice(0, 3)  # handle position (m)
-OBS_VEL = slice(3, 6)  # handle velocity (m/s)
-OBS_FORCE = slice(6, 9)  # force rendered on the operator (N)
-OBS_TARGET = slice(9, 12)  # hand target position (m)
-OBS_CONTACT = 12  # contact flag
+# the observation layout is the env's (haptic_gym.envs.observation); operators read it
+from haptic_gym.envs.observation import OBS_CONTACT, OBS_POS, OBS_SIZE, OBS_TARGET
 
 
 @runtime_checkable
@@ -100,14 +96,14 @@ class ScriptedOperator:
     ) -> tuple[np.ndarray, Any]:
         """One operator step: the target velocity as an action."""
         obs = np.asarray(observation, dtype=np.float64)
-        if obs.shape != (13,):
+        if obs.shape != (OBS_SIZE,):
             raise ValueError(
-                f"expected a HapticWall-v0 observation of shape (13,), got {obs.shape}"
+                f"expected a HapticWall-v0 observation of shape ({OBS_SIZE},), got {obs.shape}"
             )
         if self.home is None:
             self.home = obs[OBS_POS].copy()
         if self.contact_z is None and obs[OBS_CONTACT] > 0.5:
-            self.contact_z = float(obs[2])
+            self.contact_z = float(obs[OBS_POS][2])
             self.contact_t = self.t
         p_des, v_ff = self.plan(obs)
         v = v_ff + self.gain * (p_des - obs[OBS_TARGET])
