@@ -158,13 +158,11 @@ def environment(physics: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """
     if physics is not None and not isinstance(physics, Mapping):
         raise TypeError(f"physics must be a dict or None, got {type(physics).__name__}")
-    from haptic_gym import __version__
-
     commit, dirty = git_revision()
     return {
         "python": platform.python_version(),
         "platform": platform.platform(),
-        "haptic_gym": str(__version__),
+        "haptic_gym": package_version("haptic-gym") or "unknown",
         "git_commit": commit,
         "git_dirty": dirty,
         "packages": installed_versions(),

@@ -1,11 +1,12 @@
 """Stand-ins for testing the leaderboard machinery without the physics.
 
 * :func:`fake_episode` has the signature of :func:`haptic_gym.scenarios.run_episode` and runs
-  the named controller for real, on a seeded synthetic input stream (``haptic_gym.bench``'s
-  anisotropic references and motions, one tick per 5 ms of ``duration``), then returns metrics
-  with the real names. It is deterministic, fast (about 1 ms per simulated second) and raises
-  like the real one: ``ValueError`` for unknown names, ``FloatingPointError`` for a controller
-  that returns a non-finite force.
+  the named controller for real, on a seeded synthetic input stream
+  (:func:`haptic_gym.passivity.inputs.controller_inputs`: anisotropic references and motions,
+  one tick per 5 ms of ``duration``), then returns metrics with the real names. It is
+  deterministic, fast (about 1 ms per simulated second) and raises like the real one:
+  ``ValueError`` for unknown names, ``FloatingPointError`` for a controller that returns a
+  non-finite force.
 * :func:`slow_fake_episode` sleeps ``$HAPTIC_GYM_FAKE_SLEEP`` s (default 0.1) first, so a test
   can kill a run halfway.
 * :class:`RaisingController` and :class:`NaNController` misbehave mid-episode, for the
@@ -25,15 +26,10 @@ import numpy as np
 
 from haptic_gym.passivity import PassivityController, make_controller
 from haptic_gym.passivity.controllers import TDPA
+from haptic_gym.passivity.inputs import controller_inputs
 from haptic_gym.passivity.result import Dissipation
 
 _TS = 2e-4  # s
-
-
-def _known() -> tuple[Any, Any]:
-    from haptic_gym.scenarios import DEVICE_SETTINGS, SCENARIOS
-
-    return SCENARIOS, DEVICE_SETTINGS
 
 
 def fake_episode(
@@ -61,20 +57,17 @@ def fake_episode(
         ValueError: for an unknown controller, scenario or device.
         FloatingPointError: if the controller returns a non-finite force.
     """
-    from haptic_gym.bench import controller_inputs
+    from haptic_gym.device.settings import device_setting
+    from haptic_gym.scenarios import check_names
 
     t0 = time.perf_counter()
-    scenarios, devices = _known()
-    if scenario not in scenarios:
-        raise ValueError(f"unknown scenario {scenario!r}")
     device = "equal" if device is None else device
-    if device not in devices:
-        raise ValueError(f"unknown device setting {device!r}")
+    check_names(scenario, device)
     pc = make_controller(controller)
     n = max(2, round((1.0 if duration is None else duration) / 5e-3))
     stream = zlib.crc32(f"{scenario}/{device}/{int(seed)}".encode())
     data = controller_inputs(n, seed=stream)
-    scale = np.asarray(devices[device], dtype=float)
+    scale = np.asarray(device_setting(device), dtype=float)
     f_max = data["f_max"] * scale
     f_ref = data["f_ref"] * scale
     v = data["v"]
