@@ -154,7 +154,7 @@ def _run(args: argparse.Namespace) -> int:
                     "scenario": args.scenario,
                     "seed": args.seed,
                     "metrics": m,
-                    "environment": environment(physics=loop_physics(env.loop)),
+                    "environment": environment(physics=loop_physics(env.unwrapped.loop)),
                 },
                 indent=2,
             )
