@@ -62,6 +62,7 @@ def run_cli(args: argparse.Namespace) -> int:
             episode_fn=args.episode_fn,
             progress=not args.no_progress,
             fresh=args.fresh,
+            sensing=args.sensing,
         )
     except (SuiteError, RuntimeError) as exc:
         print(f"haptic-gym leaderboard: {exc}", file=sys.stderr)
@@ -152,6 +153,13 @@ def add_leaderboard_parser(sub: argparse._SubParsersAction) -> argparse.Argument
         "--address",
         help="Ray cluster address, host:port or ray://host:port (--backend ray; default: "
         "local Ray); refused if it does not answer within 10 s",
+    )
+    p.add_argument(
+        "--sensing",
+        choices=["ideal", "realistic"],
+        default=None,
+        help="the device's sensing preset in every episode (default: the suite's, ideal); "
+        "realistic runs as suite <name>+realistic",
     )
     p.add_argument("--quick", action="store_true", help="smoke test: 0.5 s episodes, one seed")
     p.add_argument("--fresh", action="store_true", help="ignore stored results, run all again")

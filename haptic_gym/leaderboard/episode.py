@@ -87,6 +87,9 @@ def run_one(episode: Mapping[str, Any], episode_fn: str | EpisodeFn | None = Non
     error = tb = None
     try:
         fn = resolve_episode_fn(episode_fn)
+        # sensing only when not the default, so an episode function of a suite without a
+        # sensing axis need not take it
+        extra = {} if ep.sensing == "ideal" else {"sensing": ep.sensing}
         metrics = _clean_metrics(
             fn(
                 controller=ep.controller,
@@ -94,6 +97,7 @@ def run_one(episode: Mapping[str, Any], episode_fn: str | EpisodeFn | None = Non
                 seed=ep.seed,
                 device=ep.device,
                 duration=ep.duration,
+                **extra,
             )
         )
     except Exception as exc:  # the runner records it and goes on

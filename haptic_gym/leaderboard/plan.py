@@ -65,10 +65,16 @@ def check_entries(suite: Suite) -> tuple[Suite, dict[str, str]]:
 
 
 def prepare_suite(
-    suite: str | Suite = DEFAULT_SUITE, seeds: int | None = None, quick: bool = False
+    suite: str | Suite = DEFAULT_SUITE,
+    seeds: int | None = None,
+    quick: bool = False,
+    sensing: str | None = None,
 ) -> tuple[Suite, dict[str, str]]:
-    """Load a suite, apply ``--quick`` / ``--seeds``, drop (and report) broken entries."""
+    """Load a suite, apply ``--sensing`` / ``--quick`` / ``--seeds``, drop (and report) broken
+    entries."""
     s = suite if isinstance(suite, Suite) else load_suite(suite, check_names=False)
+    if sensing is not None:
+        s = s.with_sensing(sensing)
     if quick:
         s = s.quick_variant()
     if seeds is not None:

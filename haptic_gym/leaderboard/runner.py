@@ -111,6 +111,7 @@ def run_leaderboard(
     episode_fn: str | EpisodeFn | None = None,
     progress: bool = True,
     fresh: bool = False,
+    sensing: str | None = None,
 ) -> RunResult:
     """Run every controller over a suite, resuming from ``<out>/results.jsonl``.
 
@@ -128,6 +129,8 @@ def run_leaderboard(
             custom studies. Must be picklable (module level) for worker processes.
         progress: Show a tqdm progress bar with the time left on stderr.
         fresh: Ignore (but keep) the stored results and run everything again.
+        sensing: The device's sensing preset in every episode (``None``: the suite's, ideal
+            for the shipped suites); another preset names the suite ``<name>+<sensing>``.
 
     Returns:
         The :class:`RunResult`; ``.scores()`` scores it.
@@ -146,7 +149,7 @@ def run_leaderboard(
 
         check_ray(address)
     t0 = time.perf_counter()
-    s, entry_errors = prepare_suite(suite, seeds, quick)
+    s, entry_errors = prepare_suite(suite, seeds, quick, sensing)
     names, cerr = resolve_controllers(controllers)
     runnable = [c for c in names if c not in cerr]
     plan = s.episodes(runnable)

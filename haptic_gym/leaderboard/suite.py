@@ -66,6 +66,9 @@ class Episode:
         device: Device setting.
         seed: Episode seed.
         duration: Episode length (s).
+        sensing: Sensing preset of the device (``haptic_gym.device.options.PRESETS``); a suite
+            with another preset than ``ideal`` carries it in its name (``+realistic``), so the
+            results-file key stays the six fields above.
     """
 
     suite: str
@@ -74,14 +77,15 @@ class Episode:
     device: str
     seed: int
     duration: float
+    sensing: str = "ideal"
 
     def key(self) -> tuple[str, str, str, str, int, float]:
         """The results-file key: ``(suite, controller, scenario, device, seed, duration)``."""
         return (self.suite, self.controller, self.scenario, self.device, self.seed, self.duration)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-JSON form (the key fields of a results record)."""
-        return {
+        """Plain-JSON form (the key fields of a results record, and ``sensing`` unless ideal)."""
+        out: dict[str, Any] = {
             "suite": self.suite,
             "controller": self.controller,
             "scenario": self.scenario,
@@ -89,6 +93,9 @@ class Episode:
             "seed": self.seed,
             "duration": self.duration,
         }
+        if self.sensing != "ideal":
+            out["sensing"] = self.sensing
+        return out
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> Episode:
@@ -104,6 +111,7 @@ class Episode:
             device=str(d["device"]),
             seed=int(d["seed"]),
             duration=float(d["duration"]),
+            sensing=str(d.get("sensing", "ideal")),
         )
 
 
@@ -119,6 +127,8 @@ class Suite:
         scoring: Ranking and composite-score parameters (see :mod:`.scoring`).
         quick: The ``--quick`` variant's ``duration_s`` and ``seeds``.
         source: Where the suite was loaded from.
+        sensing: The device's sensing preset in every episode (``ideal`` unless the suite was
+            made with :meth:`with_sensing`).
     """
 
     name: str
@@ -128,11 +138,12 @@ class Suite:
     scoring: Mapping[str, Any] = field(default_factory=dict)
     quick: Mapping[str, Any] = field(default_factory=dict)
     source: str = ""
+    sensing: str = "ideal"
 
     def episodes(self, controllers: Iterable[str]) -> list[Episode]:
         """Every (controller, entry, seed) episode, controllers outermost, in suite order."""
         return [
-            Episode(self.name, c, e.scenario, e.device, s, e.duration)
+            Episode(self.name, c, e.scenario, e.device, s, e.duration, self.sensing)
             for c in controllers
             for e in self.entries
             for s in e.seeds
@@ -165,6 +176,23 @@ class Suite:
                 nxt += 1
             entries.append(replace(e, seeds=tuple(seeds)))
         return replace(self, name=f"{self.name}+seeds{n}", entries=tuple(entries))
+
+    def with_sensing(self, sensing: str) -> Suite:
+        """This suite with the device's sensing preset ``sensing``, named ``<name>+<sensing>``
+        (the suite itself for ``ideal``).
+
+        Raises:
+            ValueError: for an unknown preset (listing the known ones).
+        """
+        from haptic_gym.device.options import PRESETS
+
+        if sensing not in PRESETS:
+            raise ValueError(
+                f"unknown sensing preset {sensing!r}; known presets: {', '.join(PRESETS)}"
+            )
+        if sensing == self.sensing:
+            return self
+        return replace(self, name=f"{self.name}+{sensing}", sensing=sensing)
 
     def quick_variant(self) -> Suite:
         """The ``--quick`` smoke-test variant, named ``<name>+quick``.
