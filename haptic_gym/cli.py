@@ -174,6 +174,15 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _tables(args: argparse.Namespace) -> int:
+    """``haptic-gym tables``: the README's table blocks from their sources."""
+    from haptic_gym.tables import update_readme
+
+    for line in update_readme(args.readme, args.names or None, run=not args.no_run):
+        print(line)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``haptic-gym`` (exposed for tests and docs)."""
     p = ArgumentParser(
@@ -235,6 +244,14 @@ def build_parser() -> argparse.ArgumentParser:
     from haptic_gym.leaderboard.cli import add_leaderboard_parser
 
     add_leaderboard_parser(sub)
+    t = sub.add_parser(
+        "tables",
+        help="rewrite the README's tables from their sources (runs what is missing)",
+    )
+    t.add_argument("names", nargs="*", help="tables to rewrite (default: every block)")
+    t.add_argument("--readme", default="README.md", help="the file (default README.md)")
+    t.add_argument("--no-run", action="store_true", help="only use stored results")
+    t.set_defaults(func=_tables)
     from haptic_gym.operators.cli import add_train_parser
 
     add_train_parser(sub)

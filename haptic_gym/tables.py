@@ -68,6 +68,71 @@ def _convergence(sensing: str) -> Callable[[bool], str | None]:
     return make
 
 
+def _leaderboard_dir(sensing: str) -> Path:
+    # ideal is the main job's folder (./dev.sh main), so the two share their results
+    return OUT / ("leaderboard" if sensing == "ideal" else f"leaderboard-{sensing}")
+
+
+def _leaderboard_json(sensing: str, run: bool) -> dict | None:
+    out = _leaderboard_dir(sensing)
+    if run:
+        from haptic_gym.cli import main
+
+        main(["leaderboard", "--sensing", sensing, "--out", str(out)])
+    path = out / "leaderboard.json"
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def _leaderboard(sensing: str) -> Callable[[bool], str | None]:
+    def make(run: bool) -> str | None:
+        if _leaderboard_json(sensing, run) is None:
+            return None
+        md = (_leaderboard_dir(sensing) / "leaderboard.md").read_text(encoding="utf-8")
+        lines = md.splitlines()
+        start = next(i for i, ln in enumerate(lines) if ln.startswith("| rank"))
+        end = start
+        while end < len(lines) and lines[end].startswith("|"):
+            end += 1
+        caption = next((ln for ln in lines[end:] if ln.startswith("Ranking")), "")
+        head = next((ln for ln in lines if ln.startswith("Suite `")), "")
+        return "\n".join([head, "", *lines[start:end], "", caption])
+
+    return make
+
+
+def _ranking_sensing(run: bool) -> str | None:
+    """Both leaderboards' ranks side by side, with the numbers that moved them."""
+    boards = {s: _leaderboard_json(s, False) for s in ("ideal", "realistic")}
+    if any(b is None for b in boards.values()):
+        return None
+    rows = {}
+    for s, b in boards.items():
+        for r in b["ranking"]:
+            m = r["metrics"]
+            rows.setdefault(r["controller"], {})[s] = (
+                r["rank"],
+                m["energy_true_min"]["mean"] * 1e3,
+                m["violation_share"]["mean"] * 100,
+                m["force_rms_error"]["mean"],
+                m["inversion_share"]["mean"] * 100,
+            )
+    order = sorted(rows, key=lambda c: rows[c].get("ideal", (99,))[0])
+    out = [
+        "| controller | rank ideal | rank realistic | E_true min (mJ) ideal / realistic "
+        "| violations (% ticks) | force RMS error (N) | pulling (% contact) |",
+        "|:---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for c in order:
+        i, r = rows[c].get("ideal"), rows[c].get("realistic")
+        if i is None or r is None:
+            continue
+        out.append(
+            f"| `{c}` | {i[0]} | {r[0]} | {i[1]:.2f} / {r[1]:.2f} | {i[2]:.1f} / {r[2]:.1f} "
+            f"| {i[3]:.2f} / {r[3]:.2f} | {i[4]:.1f} / {r[4]:.1f} |"
+        )
+    return "\n".join(out)
+
+
 def _bench_env(run: bool) -> str | None:
     if not run:
         return None
@@ -80,6 +145,9 @@ def _bench_env(run: bool) -> str | None:
 TABLES: dict[str, Callable[[bool], str | None]] = {
     "convergence-ideal": _convergence("ideal"),
     "convergence-realistic": _convergence("realistic"),
+    "leaderboard-ideal": _leaderboard("ideal"),
+    "leaderboard-realistic": _leaderboard("realistic"),
+    "ranking-sensing": _ranking_sensing,
     "bench-env": _bench_env,
 }
 
