@@ -16,6 +16,7 @@ name                       source
 ``leaderboard-ideal``      ``haptic-gym leaderboard --sensing ideal --out DIR`` (its table)
 ``leaderboard-realistic``  the same with ``--sensing realistic``
 ``ranking-sensing``        both leaderboards' rankings side by side
+``paper-claims``           the paper's claims, run when the table is made (seed 0)
 ``bench-env``              ``haptic-gym bench env`` (run when the table is made)
 =========================  ====================================================================
 
@@ -133,6 +134,94 @@ def _ranking_sensing(run: bool) -> str | None:
     return "\n".join(out)
 
 
+def _claim_episode(pc: str, scenario: str, observer: str, port: str = "joint") -> dict:
+    import numpy as np
+
+    from haptic_gym.metrics import summarize
+    from haptic_gym.scenarios import run_scenario
+
+    trace, _info = run_scenario(pc, scenario, 0, observer=observer, port=port)
+    m = summarize(trace)
+    d = trace["tau_cmd"] - trace["tau_ref"]
+    m["norm_ratio"] = float(
+        np.max(np.linalg.norm(d, axis=1) / np.linalg.norm(trace["tau_max"], axis=1))
+    )
+    return m
+
+
+def _paper_claims(run: bool) -> str | None:
+    """The paper's claims against this simulation (seed 0, the scenarios of
+    ``tests/test_paper_claims.py``), under the paper's power observer and the exact one."""
+    if not run:
+        return None
+    ep = _claim_episode
+    pct = "{:.1%}".format
+    rows = []
+    nl = {(sc, o): ep("norm-limited", sc, o) for sc in ("slide-anisotropic", "weak-joint")
+          for o in ("power", "displacement")}  # fmt: skip
+    for sc, label in (
+        ("slide-anisotropic", "Exp. 1, slide"),
+        ("weak-joint", "Exp. 2, joint 2 at a third"),
+    ):
+        p, d = nl[(sc, "power")], nl[(sc, "displacement")]
+        holds_p = p["violation_share"] > 0 and p["norm_ratio"] <= 1 + 1e-9
+        rows.append((
+            f"norm-limited exceeds a joint's limit while its norm bound holds ({label})",
+            f"{pct(p['violation_share'])} of ticks, peak {p['violation_peak']:.2f}× over",
+            f"{pct(d['violation_share'])} of ticks, peak {d['violation_peak']:.2f}× over",
+            "holds" if holds_p else "**disagrees** with the paper's observer (holds with the exact one)",
+        ))  # fmt: skip
+    scen = ("approach-hold", "slide-anisotropic", "weak-joint", "contact-compare")
+    pr_p = max(ep("prioritized", sc, "power")["violation_share"] for sc in scen)
+    pr_d = [ep("prioritized", sc, "displacement") for sc in scen]
+    box = max(ep("prioritized-box", sc, o)["violation_share"] for sc in scen
+              for o in ("power", "displacement"))  # fmt: skip
+    rows.append((
+        "prioritized keeps every joint within its own limit (4 scenarios)",
+        f"`prioritized` {pct(pr_p)} of ticks at most",
+        f"`prioritized` {pct(min(m['violation_share'] for m in pr_d))}–"
+        f"{pct(max(m['violation_share'] for m in pr_d))}, all amplifying; `prioritized-box` {pct(box)}",
+        "holds (the published bound only with the paper's observer)",
+    ))  # fmt: skip
+    inv = {(pc, o, port): ep(pc, "approach-hold", o, port)["inversion_share"]
+           for pc in ("reference-direction", "prioritized", "prioritized-box", "prioritized-active-set")
+           for o in ("power", "displacement") for port in ("cartesian", "joint")}  # fmt: skip
+    rows.append((
+        "reference-direction pulls the operator into the wall, prioritized never (approach-hold)",
+        f"nothing pulls (reference-direction {pct(inv[('reference-direction', 'power', 'cartesian')])})",
+        f"Cartesian port: reference-direction {pct(inv[('reference-direction', 'displacement', 'cartesian')])}, "
+        f"prioritized {pct(inv[('prioritized', 'displacement', 'cartesian')])}; joint port: prioritized "
+        f"{pct(inv[('prioritized', 'displacement', 'joint')])}, prioritized-box "
+        f"{pct(inv[('prioritized-box', 'displacement', 'joint')])}, prioritized-active-set "
+        f"{pct(inv[('prioritized-active-set', 'displacement', 'joint')])}",
+        "holds with the exact observer in the Cartesian port; in the joint port only "
+        "`prioritized-active-set` never pulls",
+    ))  # fmt: skip
+    e3 = {(pc, o): ep(pc, "contact-compare", o) for pc in ("norm-limited", "prioritized")
+          for o in ("power", "displacement")}  # fmt: skip
+    a, b = e3[("norm-limited", "power")], e3[("prioritized", "power")]
+    c, d = e3[("norm-limited", "displacement")], e3[("prioritized", "displacement")]
+    rows.append((
+        "Exp. 3: norm-limited ~17 N oscillating with sign inversions, prioritized ~25 N nearly "
+        "constant, prioritized's damping higher",
+        f"{a['contact_force_mean']:.1f} vs {b['contact_force_mean']:.1f} N, oscillation "
+        f"{a['oscillation']:.1f} vs {b['oscillation']:.1f} N, pulling {pct(a['inversion_share'])} vs "
+        f"{pct(b['inversion_share'])}, damping {a['damping_mean']:.1f} vs {b['damping_mean']:.1f}",
+        f"{c['contact_force_mean']:.1f} vs {d['contact_force_mean']:.1f} N, oscillation "
+        f"{c['oscillation']:.1f} vs {d['oscillation']:.1f} N, pulling {pct(c['inversion_share'])} vs "
+        f"{pct(d['inversion_share'])}",
+        "**disagrees** on the forces (our hold pins the mean force at the hand's set-point: issue 11); "
+        "holds on sign inversions and damping",
+    ))  # fmt: skip
+    out = [
+        "| claim (paper) | ours, paper's power observer (norm-limited vs prioritized) "
+        "| ours, exact displacement observer | verdict |",
+        "|---|---|---|---|",
+    ]
+    out += [f"| {r[0]} | {r[1]} | {r[2]} | {r[3]} |" for r in rows]
+    return "\n".join(out)
+
+
 def _bench_env(run: bool) -> str | None:
     if not run:
         return None
@@ -148,6 +237,7 @@ TABLES: dict[str, Callable[[bool], str | None]] = {
     "leaderboard-ideal": _leaderboard("ideal"),
     "leaderboard-realistic": _leaderboard("realistic"),
     "ranking-sensing": _ranking_sensing,
+    "paper-claims": _paper_claims,
     "bench-env": _bench_env,
 }
 
