@@ -64,7 +64,13 @@ def _convergence(sensing: str) -> Callable[[bool], str | None]:
             return None
         from haptic_gym.convergence import convergence_markdown
 
-        return convergence_markdown(json.loads(path.read_text()), cells_table=False)
+        # a study of further controllers (e.g. --controllers qp,... --out DIR-more) joins it
+        study = json.loads(path.read_text())
+        for more in sorted(OUT.glob(f"convergence-{sensing}-*/convergence.json")):
+            extra = json.loads(more.read_text())
+            if extra["settings"] == study["settings"] and extra["reference"] == study["reference"]:
+                study["rows"] += extra["rows"]
+        return convergence_markdown(study, cells_table=False)
 
     return make
 
