@@ -39,6 +39,20 @@ __all__ = ["TABLES", "replace_block", "update_readme"]
 OUT = Path("haptic_gym_out")
 
 
+def _haptic_gym(*args: str) -> None:
+    """Run ``haptic-gym ARGS`` as a user would (its own process, its output on the console).
+
+    Raises:
+        RuntimeError: When it fails.
+    """
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-m", "haptic_gym", *args], check=False)
+    if done.returncode != 0:
+        raise RuntimeError(f"haptic-gym {' '.join(args)} failed (exit {done.returncode})")
+
+
 def replace_block(text: str, name: str, content: str) -> str:
     """``text`` with the block ``name`` replaced by ``content``.
 
@@ -56,10 +70,9 @@ def _convergence(sensing: str) -> Callable[[bool], str | None]:
     def make(run: bool) -> str | None:
         path = OUT / f"convergence-{sensing}" / "convergence.json"
         if run and not path.exists():
-            from haptic_gym.cli import main
-
-            out = str(path.parent)
-            main(["bench", "convergence", "--sensing", sensing, "--summary", "--out", out])
+            _haptic_gym(
+                "bench", "convergence", "--sensing", sensing, "--summary", "--out", str(path.parent)
+            )
         if not path.exists():
             return None
         from haptic_gym.convergence import convergence_markdown
@@ -83,9 +96,7 @@ def _leaderboard_dir(sensing: str) -> Path:
 def _leaderboard_json(sensing: str, run: bool) -> dict | None:
     out = _leaderboard_dir(sensing)
     if run:
-        from haptic_gym.cli import main
-
-        main(["leaderboard", "--sensing", sensing, "--out", str(out)])
+        _haptic_gym("leaderboard", "--sensing", sensing, "--out", str(out))
     path = out / "leaderboard.json"
     return json.loads(path.read_text()) if path.exists() else None
 
