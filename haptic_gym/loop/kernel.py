@@ -18,6 +18,13 @@ Layouts (float64 unless noted; indices are the module constants below):
 * ``hist`` (nw × 3) and ``pend`` (nd × 3): the least-squares window and the delay ring;
 * ``acc``: the run's accumulators (ticks, contact, violation, pull, scaled ticks, excess,
   dissipation, peak penetration, divergence code), written by the kernel.
+* ``pc_params``, ``pc_state``: the PC's kernel arrays (:func:`kernel_spec`). For a PC with
+  ``uses_geometry`` (``cfg[C_GEO]``), :meth:`CompiledTick.run` first hands the Python PC the
+  device's own inertia (:func:`haptic_gym.loop.tick.port_inertia`, once per run, as the Python
+  tick does) and copies the ``M⁻¹`` it derives into ``pc_params``; the kernel then writes the
+  pull slots every tick: ``g = J⁻¹ f_wall = f_z·(a02/b0, a12/b1, a22/b2)`` in the joint port
+  while the wall pushes, else ``g = f_ref`` (``pull = 0``), and the PC object is left holding
+  the last tick's ``g`` (:func:`~haptic_gym.passivity.kernels.write_back`).
 
 numba is optional: :data:`AVAILABLE` is ``False`` without it and the loop runs its Python tick.
 The first call compiles (about 10-20 s); ``cache=True`` keeps the machine code on disk (next to
@@ -57,7 +64,8 @@ C_TS, C_INV_TS, C_NSUB = 31, 32, 33
 C_TV = 34  # 3: target velocity (m/s)
 C_MOVING = 37
 C_HOME = 38  # 3
-CFG_SIZE = 41
+C_GEO = 41  # 1.0: the PC reads the port geometry (uses_geometry): g every tick into pc_params
+CFG_SIZE = 42
 # ---------------------------------------------------------------- st layout
 S_P = 0  # 3 true angles of the last read
 S_O = 3  # 3 encoder angles of the last read
@@ -82,6 +90,16 @@ ST_SIZE = 42
 A_DONE, A_CONTACT, A_VIOL, A_INV, A_SCALED = 0, 1, 2, 3, 4
 A_EXCESS, A_DISS, A_MAXPEN, A_DIVERGED, A_OVERFLOW = 5, 6, 7, 8, 9
 ACC_SIZE = 10
+# The geometry slots of the PC's params (haptic_gym.passivity.kernels.P_PULL, P_G), copied:
+# numba's cache of this file is keyed on this file only, so a change there must fail here.
+_P_PULL = 4
+_P_G = 5
+if (_P_PULL, _P_G) != (_pck.P_PULL, _pck.P_G):
+    raise RuntimeError(
+        "haptic_gym.loop.kernel: its copies of kernels.P_PULL/P_G "
+        f"({_P_PULL}, {_P_G}) differ from kernels.py's ({_pck.P_PULL}, {_pck.P_G}); "
+        "update kernel.py"
+    )
 #: Divergence codes of ``acc[A_DIVERGED]``.
 DIVERGED_REASONS = {
     1: "non-finite joint angles",
@@ -204,6 +222,7 @@ def _tick_loop(
     tvy = cfg[C_TV + 1]
     tvz = cfg[C_TV + 2]
     moving = cfg[C_MOVING] != 0.0
+    geo = cfg[C_GEO] != 0.0
     hx = cfg[C_HOME]
     hy = cfg[C_HOME + 1]
     hz = cfg[C_HOME + 2]
@@ -422,6 +441,15 @@ def _tick_loop(
         yp = y
         zp = z
         # 7. passivity controller
+        if geo:
+            if fz != 0.0 and not cart:
+                # g = J⁻¹ f_wall, as the Python tick's set_geometry(g)
+                pc_params[_P_PULL] = 1.0
+                pc_params[_P_G] = a02 / b0 * fz
+                pc_params[_P_G + 1] = a12 / b1 * fz
+                pc_params[_P_G + 2] = a22 / b2 * fz
+            else:
+                pc_params[_P_PULL] = 0.0  # set_geometry(None): g = f_ref
         if _pc_step(pc_id, pc_params, pc_state, fref, vv, fmax, dxa, fheld, pc_out) != 0:
             diverged = 3
             break
@@ -716,6 +744,14 @@ class CompiledTick:
         loop = self.loop
         pc_id, pc_params, pc_state = spec
         st, dev = self.st, loop.device
+        pc = loop.pc
+        geo = bool(getattr(pc, "uses_geometry", False))
+        if geo:  # as run_python: the device's own inertia once per run, then g every tick
+            from haptic_gym.loop.tick import port_inertia
+
+            pc.set_geometry(None, port_inertia(loop))
+            if not _pck.geometry_into(pc, pc_params):  # pragma: no cover - a 3x3 inertia
+                raise RuntimeError("the port inertia is not 3x3")
         st[S_P : S_P + 3] = loop._q_true
         st[S_O : S_O + 3] = loop._q_enc
         st[S_W : S_W + 3] = loop._vel
@@ -740,6 +776,7 @@ class CompiledTick:
         tv = loop.target_velocity
         cfg[C_TV : C_TV + 3] = tv
         cfg[C_MOVING] = 1.0 if (tv[0] != 0.0 or tv[1] != 0.0 or tv[2] != 0.0) else 0.0
+        cfg[C_GEO] = 1.0 if geo else 0.0
         acc = self.acc
         acc[:] = 0.0
         acc[A_OVERFLOW] = 1.0 if tb.overflow else 0.0
@@ -800,15 +837,15 @@ class CompiledTick:
             loop.last_alpha = float(out[5])
             loop.last_alpha_o = float(out[6])
             loop.last_energy_after = float(out[3] + out[4])
-            _pck.write_back(loop.pc, pc_state, out)
+            _pck.write_back(pc, pc_state, out, pc_params if geo else None)
         else:
-            _pck.write_back(loop.pc, pc_state)
+            _pck.write_back(pc, pc_state)
         code = int(acc[A_DIVERGED])
         reason = DIVERGED_REASONS.get(code, "")
         if code == 3:  # let the Python PC name the bad value
             io = self.io
             try:
-                loop.pc.step(io[0], io[1], io[2], io[3], io[4])
+                loop.pc.step(io[0], io[1], io[2], io[3], io[4])  # (its geometry is the last tick's)
             except ValueError as exc:
                 raise ValueError(str(exc)) from None
         stats = RunStats(

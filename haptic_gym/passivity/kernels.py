@@ -12,12 +12,23 @@ into the Python PC after a compiled run so that the object stays truthful.
 
 Layouts (all float64, C-contiguous):
 
-* ``params`` (length :data:`PARAMS_SIZE`): ``[ts (s), power (1.0: power observer, 0.0:
+* ``params`` (length :data:`PARAMS_SIZE` = 14): ``[ts (s), power (1.0: power observer, 0.0:
   displacement), alpha_cap (damping cap, port units; inf when none), dx_from_v (1.0: the
   displacement observer charges ``Ts·f_held·v`` as Python's ``step`` does with ``dx=None``;
-  0.0: ``f_held·dx`` with the measured ``dx``)]``. ``alpha_cap`` is ``2·mass/ts`` for
-  ``tdpa-sample-time`` and ``prioritized-box-sampled``, the instance's ``alpha_cap`` for
-  ``prioritized-box`` (inf), and unused (inf) by the others.
+  0.0: ``f_held·dx`` with the measured ``dx``), pull, g_0, g_1, g_2, w_00, w_01, w_02, w_11,
+  w_12, w_22]``. ``alpha_cap`` is ``2·mass/ts`` for ``tdpa-sample-time`` and
+  ``prioritized-box-sampled``, the instance's ``alpha_cap`` for ``prioritized-box`` (inf), and
+  unused (inf) by the others. From :data:`P_PULL` (4) on, the *geometry* the PCs with
+  ``uses_geometry`` read (:data:`GEOMETRY_IDS`: ``qp``, ``prioritized-active-set``; the others
+  ignore these slots): ``pull`` (1.0: ``g`` is the pull direction ``g_0..g_2`` at
+  :data:`P_G`, port coordinates, only its direction matters; 0.0: ``g = f_ref``, Python's
+  ``set_geometry(None)``), and at :data:`P_MINV` the upper triangle of the inverse port
+  inertia ``W = M⁻¹`` (1/(kg·m²) in the joint port, 1/kg in the Cartesian port; read by
+  ``prioritized-active-set`` only), exactly the six floats ``PrioritizedActiveSet`` derives
+  from its inertia by cofactors (or ``1/mass`` on the diagonal, its fallback), so that both
+  do the same arithmetic. :func:`kernel_spec` fills them from the PC (:func:`geometry_into`);
+  a compiled tick that hands over each tick's geometry rewrites ``pull`` and ``g`` in place
+  between calls, as the Python tick calls ``set_geometry`` (``W`` once per run).
 * ``state`` (length :data:`STATE_SIZE`): ``[energy (J), f_cmd_0, f_cmd_1, f_cmd_2]``: the
   observer's energy and the last tick's command (N or N·m); pass ``state[1:4]`` as ``f_held``
   for Python's ``f_held=None``.
@@ -45,7 +56,9 @@ from typing import Any
 
 import numpy as np
 
+from haptic_gym.passivity import active_set as _active_set_mod
 from haptic_gym.passivity import base as _base
+from haptic_gym.passivity.active_set import PrioritizedActiveSet
 from haptic_gym.passivity.base import PassivityController
 from haptic_gym.passivity.controllers import (
     TDPA,
@@ -78,11 +91,17 @@ def _njit(fn: Callable[..., Any]) -> Callable[..., Any]:
 # invalidated when this file changes, so a change in base.py must show up here as an error.
 _VV_REST = 1e-30
 _DIRECTION_EPS = 1e-12
-if _VV_REST != _base.VV_REST or _DIRECTION_EPS != _base.DIRECTION_EPS:
+_FREE_PULL_EPS = 1e-30  # active_set.FREE_PULL_EPS
+if (
+    _VV_REST != _base.VV_REST
+    or _DIRECTION_EPS != _base.DIRECTION_EPS
+    or _FREE_PULL_EPS != _active_set_mod.FREE_PULL_EPS
+):
     raise RuntimeError(
-        "haptic_gym.passivity.kernels: its copies of VV_REST/DIRECTION_EPS "
-        f"({_VV_REST}, {_DIRECTION_EPS}) differ from base.py's "
-        f"({_base.VV_REST}, {_base.DIRECTION_EPS}); update kernels.py"
+        "haptic_gym.passivity.kernels: its copies of VV_REST/DIRECTION_EPS/FREE_PULL_EPS "
+        f"({_VV_REST}, {_DIRECTION_EPS}, {_FREE_PULL_EPS}) differ from base.py's and "
+        f"active_set.py's ({_base.VV_REST}, {_base.DIRECTION_EPS}, "
+        f"{_active_set_mod.FREE_PULL_EPS}); update kernels.py"
     )
 _INF = math.inf
 
@@ -97,6 +116,7 @@ PC_IDS: dict[str, int] = {
     "prioritized-box": 6,
     "prioritized-box-sampled": 7,
     "qp": 8,
+    "prioritized-active-set": 9,
 }
 _CLASSES: dict[type, int] = {
     NoController: 0,
@@ -108,9 +128,17 @@ _CLASSES: dict[type, int] = {
     PrioritizedBox: 6,
     PrioritizedBoxSampled: 7,
     QPController: 8,
+    PrioritizedActiveSet: 9,
 }
+#: Kernel ids that read the geometry slots of ``params`` (the others ignore them).
+GEOMETRY_IDS = (8, 9)
 
-PARAMS_SIZE = 4
+# ``params`` layout (see the module docstring)
+P_TS, P_POWER, P_CAP, P_DX_FROM_V = 0, 1, 2, 3
+P_PULL = 4  # 1.0: the pull direction below is set; 0.0: g = f_ref
+P_G = 5  # 3: pull direction g (port coordinates)
+P_MINV = 8  # 6: M⁻¹'s upper triangle [00, 01, 02, 11, 12, 22] (1/kg·m² or 1/kg)
+PARAMS_SIZE = 14
 STATE_SIZE = 4
 OUT_SIZE = 7
 #: Status codes of :func:`pc_step` and :func:`pc_dissipate`.
@@ -119,7 +147,8 @@ BAD_INPUT = 1
 
 # ====================================================================== closed forms
 # Each mirrors the ``_k3`` of its Python class line for line (same operations, same order), so
-# the two agree to the last bit or two; only ``qp`` replaces numpy dot products by sums.
+# the two agree bit for bit; ``qp``'s Python form sums its dot products left to right as these
+# do (``qp._dot``), and ``prioritized-active-set``'s is below ``qp``.
 
 
 @_njit
@@ -282,19 +311,22 @@ def _dot3(x, y):
 
 
 @_njit
-def _max_dissipation_no_pull(f, v, m, ts, c):
-    """Three-axis ``max_dissipation_no_pull``: writes the maximizer into ``c``, returns J."""
+def _max_dissipation_no_pull(f, v, m, g, ts, c):
+    """Three-axis ``qp.max_dissipation_no_pull``: writes the maximizer into ``c``, returns J."""
     for i in range(3):
         sv = _sign(v[i])
-        c[i] = -m[i] * sv if sv != 0.0 else m[i] * _sign(f[i])
-    deficit = -_dot3(f, c) if _dot3(f, f) > _VV_REST else 0.0
+        c[i] = -m[i] * sv if sv != 0.0 else m[i] * _sign(g[i])
+    floor = _dot3(g, f)
+    if not floor < 0.0:
+        floor = 0.0
+    deficit = floor - _dot3(g, c) if _dot3(g, g) > _VV_REST else 0.0
     if deficit > 0.0:
         order = np.empty(3, dtype=np.int64)
         ratio = np.empty(3)
         k = 0
         for i in range(3):
-            if c[i] * f[i] < 0.0:
-                r = abs(v[i]) / abs(f[i])
+            if c[i] * g[i] < 0.0:
+                r = abs(v[i]) / abs(g[i])
                 j = k  # insertion sort, stable: equal ratios keep index order
                 while j > 0 and ratio[j - 1] > r:
                     ratio[j] = ratio[j - 1]
@@ -305,12 +337,15 @@ def _max_dissipation_no_pull(f, v, m, ts, c):
                 k += 1
         for j in range(k):
             i = order[j]
-            gain_per_unit = abs(f[i])
+            gain_per_unit = abs(g[i])
             need = deficit / gain_per_unit
-            if need <= 2.0 * m[i]:
-                c[i] += need * _sign(f[i])
+            if need <= 2.0 * m[i]:  # this axis closes the deficit: solve g·c = floor for it
+                c[i] = 0.0
+                x = (floor - _dot3(g, c)) / g[i]
+                x = x if x > -m[i] else -m[i]
+                c[i] = x if x < m[i] else m[i]
                 break
-            c[i] += 2.0 * m[i] * _sign(f[i])
+            c[i] += 2.0 * m[i] * (1.0 if g[i] > 0.0 else -1.0)
             deficit -= 2.0 * m[i] * gain_per_unit
     return ts * (_dot3(f, v) - _dot3(v, c))
 
@@ -365,15 +400,15 @@ def _project_knapsack(r, a, beta, m, c, bps):
 
 
 @_njit
-def _pull(mu, f, g, a, beta, m, r, c, bps):
+def _pull(mu, f, g, floor, a, beta, m, r, c, bps):
     for i in range(3):
         r[i] = f[i] + mu * g[i]
     _project_knapsack(r, a, beta, m, c, bps)
-    return _dot3(g, c)
+    return _dot3(g, c) - floor
 
 
 @_njit
-def _brent_pull(hi, f, g, a, beta, m, r, c, bps):
+def _brent_pull(hi, f, g, floor, a, beta, m, r, c, bps):
     """Root in ``μ ∈ [0, hi]`` of the pull, by scipy's brentq iteration (xtol 1e-14, rtol 1e-13)."""
     xtol = 1e-14
     rtol = 1e-13
@@ -383,8 +418,8 @@ def _brent_pull(hi, f, g, a, beta, m, r, c, bps):
     fblk = 0.0
     spre = 0.0
     scur = 0.0
-    fpre = _pull(xpre, f, g, a, beta, m, r, c, bps)
-    fcur = _pull(xcur, f, g, a, beta, m, r, c, bps)
+    fpre = _pull(xpre, f, g, floor, a, beta, m, r, c, bps)
+    fcur = _pull(xcur, f, g, floor, a, beta, m, r, c, bps)
     if fpre == 0.0:
         return xpre
     if fcur == 0.0:
@@ -427,18 +462,20 @@ def _brent_pull(hi, f, g, a, beta, m, r, c, bps):
             xcur += scur
         else:
             xcur += delta if sbis > 0.0 else -delta
-        fcur = _pull(xcur, f, g, a, beta, m, r, c, bps)
+        fcur = _pull(xcur, f, g, floor, a, beta, m, r, c, bps)
     raise RuntimeError("qp kernel: the pull's root did not converge in 100 Brent iterations")
 
 
 @_njit
-def _qp(ts, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
+def _qp(ts, pull, g0, g1, g2, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
+    """``QPController._kn`` on three axes; ``g = f`` unless ``pull``."""
     f = np.array([f0, f1, f2])
     v = np.array([v0, v1, v2])
     m = np.array([m0, m1, m2])
+    g = np.array([g0, g1, g2]) if pull else f.copy()
     demand = -e
     c_lp = np.empty(3)
-    d_max = _max_dissipation_no_pull(f, v, m, ts, c_lp)
+    d_max = _max_dissipation_no_pull(f, v, m, g, ts, c_lp)
     target = d_max if d_max < demand else demand
     f_in = np.empty(3)
     for i in range(3):
@@ -447,8 +484,11 @@ def _qp(ts, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
     d_in = ts * (fv - _dot3(v, f_in))
     if target <= 0.0 or d_in >= target or _dot3(v, v) <= _VV_REST:
         return f_in[0], f_in[1], f_in[2], d_in, 0.0, 0.0
-    ff = _dot3(f, f)
-    g = f.copy() if ff > _VV_REST else np.zeros(3)  # f_pull: no direction, nothing to pull
+    if _dot3(g, g) <= _VV_REST:
+        g = np.zeros(3)  # f_pull: no direction, nothing to pull against
+    floor = _dot3(g, f)
+    if not floor < 0.0:
+        floor = 0.0
     a = np.empty(3)
     for i in range(3):
         a[i] = ts * v[i]
@@ -457,12 +497,12 @@ def _qp(ts, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
     r = np.empty(3)
     bps = np.empty(6)
     lam = _project_knapsack(f, a, beta, m, c, bps)
-    if lam != _INF and _dot3(g, c) < 0.0:
+    if lam != _INF and _dot3(g, c) < floor:
         hi_mu = 1.0
-        while _pull(hi_mu, f, g, a, beta, m, r, c, bps) < 0.0 and hi_mu < 1e30:
+        while _pull(hi_mu, f, g, floor, a, beta, m, r, c, bps) < 0.0 and hi_mu < 1e30:
             hi_mu *= 8.0
-        if _pull(hi_mu, f, g, a, beta, m, r, c, bps) >= 0.0:
-            mu = _brent_pull(hi_mu, f, g, a, beta, m, r, c, bps)
+        if _pull(hi_mu, f, g, floor, a, beta, m, r, c, bps) >= 0.0:
+            mu = _brent_pull(hi_mu, f, g, floor, a, beta, m, r, c, bps)
             for i in range(3):
                 r[i] = f[i] + mu * g[i]
             lam = _project_knapsack(r, a, beta, m, c, bps)
@@ -470,14 +510,15 @@ def _qp(ts, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
             lam = _INF
     if lam == _INF:
         c[:] = c_lp
+    gg = _dot3(g, g)
     pull_now = _dot3(g, c)
-    if pull_now < 0.0:
-        k = pull_now / ff
+    if pull_now < floor:
+        k = (pull_now - floor) / gg
         for i in range(3):
-            x = c[i] - k * f[i]
+            x = c[i] - k * g[i]
             c[i] = min(max(x, -m[i]), m[i])
-    pull_tol = -1e-12 * math.sqrt(_dot3(g, g)) * (math.sqrt(_dot3(m, m)) + 1.0)
-    if ts * (fv - _dot3(v, c)) < target * (1.0 - 1e-9) or _dot3(g, c) < pull_tol:
+    pull_tol = -1e-12 * math.sqrt(gg) * (math.sqrt(_dot3(m, m)) + 1.0)
+    if ts * (fv - _dot3(v, c)) < target * (1.0 - 1e-9) or _dot3(g, c) - floor < pull_tol:
         lo = 0.0
         hi = 1.0
         cm = np.empty(3)
@@ -485,7 +526,10 @@ def _qp(ts, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
             mid = 0.5 * (lo + hi)
             for i in range(3):
                 cm[i] = c[i] + mid * (c_lp[i] - c[i])
-            if ts * (fv - _dot3(v, cm)) >= target * (1.0 - 1e-9) and _dot3(g, cm) >= pull_tol:
+            if (
+                ts * (fv - _dot3(v, cm)) >= target * (1.0 - 1e-9)
+                and _dot3(g, cm) - floor >= pull_tol
+            ):
                 hi = mid
             else:
                 lo = mid
@@ -502,11 +546,199 @@ def _qp(ts, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
     return c[0], c[1], c[2], diss, 0.0, 0.0
 
 
+@_njit
+def _active_set(
+    ts, pull, g0, g1, g2, w00, w01, w02, w11, w12, w22, f0, f1, f2, v0, v1, v2, e, m0, m1, m2
+):
+    """``PrioritizedActiveSet._k3`` line for line; ``g = f`` unless ``pull``, ``w`` = M⁻¹."""
+    if not pull:
+        g0 = f0
+        g1 = f1
+        g2 = f2
+    demand = -e
+    ff = f0 * f0 + f1 * f1 + f2 * f2
+    vv = v0 * v0 + v1 * v1 + v2 * v2
+    gg = g0 * g0 + g1 * g1 + g2 * g2
+    gf = g0 * f0 + g1 * f1 + g2 * f2
+    c0, c1, c2 = f0, f1, f2
+    d0 = d1 = d2 = 0.0
+    a = ao = diss = 0.0
+    # ---- stage 1: along f
+    if ff > _VV_REST:
+        fv = f0 * v0 + f1 * v1 + f2 * v2
+        p = fv / ff
+        vfv = fv * p
+        if vfv > _VV_REST:
+            a = demand / (ts * vfv)
+            fw = (
+                w00 * f0 * f0
+                + w11 * f1 * f1
+                + w22 * f2 * f2
+                + 2.0 * (w01 * f0 * f1 + w02 * f0 * f2 + w12 * f1 * f2)
+            )
+            t = 2.0 * ff / (ts * fw)
+            if a > t:
+                a = t
+            if p > 0.0:
+                if a * p > 1.0:
+                    a = 1.0 / p
+            elif gg > _VV_REST and gf < 0.0:
+                a = 0.0
+            else:  # amplifying f by (1 + alpha|p|): ratio test on each axis
+                q = -p
+                if f0 != 0.0 and (1.0 + a * q) * abs(f0) > m0:
+                    a = (m0 / abs(f0) - 1.0) / q
+                if f1 != 0.0 and (1.0 + a * q) * abs(f1) > m1:
+                    a = (m1 / abs(f1) - 1.0) / q
+                if f2 != 0.0 and (1.0 + a * q) * abs(f2) > m2:
+                    a = (m2 / abs(f2) - 1.0) / q
+                if a < 0.0:
+                    a = 0.0
+            s = 1.0 - a * p
+            if s < 0.0:
+                s = 0.0
+            c0 = s * f0
+            c1 = s * f1
+            c2 = s * f2
+            d0 = c0 - f0
+            d1 = c1 - f1
+            d2 = c2 - f2
+            diss = ts * a * vfv
+            demand -= diss
+    # ---- stages 2 and 3: the walk over the active set
+    floor = gf if gf < 0.0 else 0.0
+    keep = slack = gg > _VV_REST
+    fr0 = fr1 = fr2 = True
+    # the whole-force bound's state: qd = dᵀM⁻¹d and pd = -v·d, kept up to date per step
+    qd = (
+        w00 * d0 * d0
+        + w11 * d1 * d1
+        + w22 * d2 * d2
+        + 2.0 * (w01 * d0 * d1 + w02 * d0 * d2 + w12 * d1 * d2)
+    )
+    pd = diss / ts
+    for _ in range(6):  # <= 3 saturations, 2 switches, 1 last step
+        if demand <= 0.0:
+            break
+        u0 = v0 if fr0 else 0.0
+        u1 = v1 if fr1 else 0.0
+        u2 = v2 if fr2 else 0.0
+        if keep:
+            h0 = g0 if fr0 else 0.0
+            h1 = g1 if fr1 else 0.0
+            h2 = g2 if fr2 else 0.0
+            hh = h0 * h0 + h1 * h1 + h2 * h2
+            if hh > _FREE_PULL_EPS * gg:
+                k = (h0 * u0 + h1 * u1 + h2 * u2) / hh
+                u0 -= k * h0
+                u1 -= k * h1
+                u2 -= k * h2
+                k = (h0 * u0 + h1 * u1 + h2 * u2) / hh  # twice: see _kn
+                u0 -= k * h0
+                u1 -= k * h1
+                u2 -= k * h2
+        uu = u0 * u0 + u1 * u1 + u2 * u2
+        if uu <= _DIRECTION_EPS * vv or uu <= _VV_REST:
+            if slack:
+                slack = keep = False
+                continue
+            break
+        z0 = w00 * u0 + w01 * u1 + w02 * u2
+        z1 = w01 * u0 + w11 * u1 + w12 * u2
+        z2 = w02 * u0 + w12 * u1 + w22 * u2
+        su = u0 * z0 + u1 * z1 + u2 * z2
+        r = d0 * z0 + d1 * z1 + d2 * z2
+        da = demand / (ts * uu)
+        t = 2.0 * uu / (ts * su)
+        if da > t:
+            da = t
+        # room left in the whole-force bound (damper_room), only when da would break it
+        b = ts * r + uu
+        h = ts * qd - 2.0 * pd
+        if h > 0.0:
+            h = 0.0
+        if (ts * su * da - 2.0 * b) * da + h > 0.0:
+            root = math.sqrt(b * b - ts * su * h)
+            if b >= 0.0:
+                t = (b + root) / (ts * su)
+            else:
+                t = -h / (root - b) if root - b > 0.0 else 0.0
+            if da > t:
+                da = t
+        # box ratio test on the free axes (first minimum, as the numpy path)
+        hit = -1
+        best = _INF
+        if fr0 and u0 != 0.0:
+            best = ((m0 + c0) / u0) if u0 > 0.0 else ((m0 - c0) / -u0)
+            hit = 0
+        if fr1 and u1 != 0.0:
+            t = ((m1 + c1) / u1) if u1 > 0.0 else ((m1 - c1) / -u1)
+            if t < best:
+                best = t
+                hit = 1
+        if fr2 and u2 != 0.0:
+            t = ((m2 + c2) / u2) if u2 > 0.0 else ((m2 - c2) / -u2)
+            if t < best:
+                best = t
+                hit = 2
+        if best <= da:
+            da = best if best > 0.0 else 0.0
+        else:
+            hit = -1
+        lands = False  # stage 3 reaches g·c = floor
+        if not keep and gg > _VV_REST:
+            gu = g0 * u0 + g1 * u1 + g2 * u2
+            room = g0 * c0 + g1 * c1 + g2 * c2 - floor
+            if gu > 0.0 and room <= da * gu:
+                da = room / gu if room > 0.0 else 0.0
+                hit = -1
+                lands = True
+        c0 -= da * u0
+        c1 -= da * u1
+        c2 -= da * u2
+        d0 -= da * u0
+        d1 -= da * u1
+        d2 -= da * u2
+        qd += (da * su - 2.0 * r) * da
+        pd += da * uu
+        gained = ts * da * uu
+        diss += gained
+        demand -= gained
+        if ao == 0.0:
+            ao = da
+        if lands:
+            keep = True
+            continue
+        if hit < 0:
+            if slack and demand > 0.0:
+                slack = keep = False
+                continue
+            break
+        if hit == 0:
+            c0 = -m0 if u0 > 0.0 else m0
+            d0 = c0 - f0
+            fr0 = False
+        elif hit == 1:
+            c1 = -m1 if u1 > 0.0 else m1
+            d1 = c1 - f1
+            fr1 = False
+        else:
+            c2 = -m2 if u2 > 0.0 else m2
+            d2 = c2 - f2
+            fr2 = False
+    # clamp: changes nothing but rounding error
+    c0 = m0 if c0 > m0 else (-m0 if c0 < -m0 else c0)
+    c1 = m1 if c1 > m1 else (-m1 if c1 < -m1 else c1)
+    c2 = m2 if c2 > m2 else (-m2 if c2 < -m2 else c2)
+    return c0, c1, c2, diss, a, ao
+
+
 # ====================================================================== dispatch
 
 
 @_njit
-def _k3(pc_id, ts, cap, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
+def _k3(pc_id, ts, cap, geo, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
+    """One decision; ``geo`` = ``params[P_PULL:]`` as a tuple (pull flag, g (3), M⁻¹ (6))."""
     if pc_id == 0:
         return _none(f0, f1, f2, v0, v1, v2, e, m0, m1, m2)
     if pc_id == 1:
@@ -522,8 +754,32 @@ def _k3(pc_id, ts, cap, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
     if pc_id == 6 or pc_id == 7:
         return _prioritized_box(ts, cap, f0, f1, f2, v0, v1, v2, e, m0, m1, m2)
     if pc_id == 8:
-        return _qp(ts, f0, f1, f2, v0, v1, v2, e, m0, m1, m2)
-    raise ValueError("pc kernel: unknown pc_id (expected 0..8, see PC_IDS)")
+        return _qp(ts, geo[0] != 0.0, geo[1], geo[2], geo[3], f0, f1, f2, v0, v1, v2, e, m0, m1, m2)
+    if pc_id == 9:
+        return _active_set(
+            ts,
+            geo[0] != 0.0,
+            geo[1],
+            geo[2],
+            geo[3],
+            geo[4],
+            geo[5],
+            geo[6],
+            geo[7],
+            geo[8],
+            geo[9],
+            f0,
+            f1,
+            f2,
+            v0,
+            v1,
+            v2,
+            e,
+            m0,
+            m1,
+            m2,
+        )
+    raise ValueError("pc kernel: unknown pc_id (expected 0..9, see PC_IDS)")
 
 
 # The array-facing entries below are straight-line code: numba's reference-count pruning only
@@ -548,18 +804,18 @@ def _finite_inputs(x, m0, m1, m2):
 
 
 @_njit
-def _dissipate_core(pc_id, ts, cap, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
+def _dissipate_core(pc_id, ts, cap, geo, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
     if not _finite_inputs(f0 + f1 + f2 + v0 + v1 + v2 + e, m0, m1, m2):
         return BAD_INPUT, f0, f1, f2, e, 0.0, 0.0, 0.0
     if e >= 0.0:
         return OK, f0, f1, f2, e, 0.0, 0.0, 0.0
-    c0, c1, c2, diss, a, ao = _k3(pc_id, ts, cap, f0, f1, f2, v0, v1, v2, e, m0, m1, m2)
+    c0, c1, c2, diss, a, ao = _k3(pc_id, ts, cap, geo, f0, f1, f2, v0, v1, v2, e, m0, m1, m2)
     return OK, c0, c1, c2, e, diss, a, ao
 
 
 @_njit
 def _step_core(
-    pc_id, ts, power, dx_from_v, cap, state, f0, f1, f2, v0, v1, v2, m0, m1, m2, dx, held, old
+    pc_id, ts, power, dx_from_v, cap, geo, state, f0, f1, f2, v0, v1, v2, m0, m1, m2, dx, held, old
 ):
     """One tick on scalars; returns ``(status, new state (4), new out (7))``."""
     s0 = state[0]
@@ -570,7 +826,7 @@ def _step_core(
         return BAD_INPUT, state, old
     e = s0 - w
     if e < 0.0:
-        c0, c1, c2, diss, a, ao = _k3(pc_id, ts, cap, f0, f1, f2, v0, v1, v2, e, m0, m1, m2)
+        c0, c1, c2, diss, a, ao = _k3(pc_id, ts, cap, geo, f0, f1, f2, v0, v1, v2, e, m0, m1, m2)
         e_after = e + diss if power else e
     else:
         c0, c1, c2, diss, a, ao = f0, f1, f2, 0.0, 0.0, 0.0
@@ -584,7 +840,8 @@ def pc_dissipate(pc_id, params, f_ref, v, energy, f_max, out):
 
     Args:
         pc_id: Kernel id (:data:`PC_IDS`).
-        params: float64 ``[ts, power, alpha_cap, dx_from_v]`` (see the module docstring).
+        params: float64 ``[ts, power, alpha_cap, dx_from_v, geometry (10)]`` (see the module
+            docstring).
         f_ref: float64[3], reference force (N or N·m).
         v: float64[3], velocity (m/s or rad/s).
         energy: Observer energy (J); the PC acts only when it is negative.
@@ -600,6 +857,18 @@ def pc_dissipate(pc_id, params, f_ref, v, energy, f_max, out):
         pc_id,
         params[0],
         params[2],
+        (
+            params[4],
+            params[5],
+            params[6],
+            params[7],
+            params[8],
+            params[9],
+            params[10],
+            params[11],
+            params[12],
+            params[13],
+        ),
         f_ref[0],
         f_ref[1],
         f_ref[2],
@@ -653,7 +922,9 @@ def pc_step(pc_id, params, state, f_ref, v, f_max, dx, f_held, out):
 
     Args:
         pc_id: Kernel id (:data:`PC_IDS`).
-        params: float64 ``[ts, power, alpha_cap, dx_from_v]``.
+        params: float64 ``[ts, power, alpha_cap, dx_from_v, geometry (10)]`` (see the module
+            docstring); a caller handing over this tick's geometry writes its slots first, as
+            Python's ``set_geometry`` before ``step``.
         state: float64 ``[energy, last f_cmd (3)]``, updated in place.
         f_ref: float64[3], reference force of this tick (N or N·m).
         v: float64[3], velocity of this tick (m/s or rad/s).
@@ -675,6 +946,18 @@ def pc_step(pc_id, params, state, f_ref, v, f_max, dx, f_held, out):
         params[1] != 0.0,
         params[3] != 0.0,
         params[2],
+        (
+            params[4],
+            params[5],
+            params[6],
+            params[7],
+            params[8],
+            params[9],
+            params[10],
+            params[11],
+            params[12],
+            params[13],
+        ),
         (state[0], state[1], state[2], state[3]),
         f_ref[0],
         f_ref[1],
@@ -721,6 +1004,18 @@ def pc_run(pc_id, params, state, f_ref, v, f_max, outs):
     ts = params[0]
     power = params[1] != 0.0
     cap = params[2]
+    geo = (
+        params[4],
+        params[5],
+        params[6],
+        params[7],
+        params[8],
+        params[9],
+        params[10],
+        params[11],
+        params[12],
+        params[13],
+    )
     st = (state[0], state[1], state[2], state[3])
     first_bad = -1
     for k in range(f_ref.shape[0]):
@@ -730,6 +1025,7 @@ def pc_run(pc_id, params, state, f_ref, v, f_max, outs):
             power,
             True,
             cap,
+            geo,
             st,
             f_ref[k, 0],
             f_ref[k, 1],
@@ -769,14 +1065,15 @@ def kernel_spec(pc: object, dx_from_v: bool = False) -> tuple[int, np.ndarray, n
 
     Returns:
         ``(pc_id, params, state)`` (float64 arrays of :data:`PARAMS_SIZE` and
-        :data:`STATE_SIZE`, fresh copies) when ``pc`` is exactly one of the nine built-in
-        classes; ``None`` for anything else (a plug-in, a subclass of a built-in that may
-        override its arithmetic, a PC whose observer was replaced), which must run through the
-        Python tick.
+        :data:`STATE_SIZE`, fresh copies) when ``pc`` is exactly one of the ten built-in
+        classes; ``params`` holds the geometry the PC was last given (:func:`geometry_into`).
+        ``None`` for anything else (a plug-in, a subclass of a built-in that may override its
+        arithmetic, a PC whose observer was replaced, a geometry PC holding a pull direction or
+        an inertia that is not 3-D), which must run through the Python tick.
     """
     pc_id = _CLASSES.get(type(pc))
-    if pc_id is None or getattr(pc, "uses_geometry", False):
-        return None  # no kernel, or it reads the port geometry (set_geometry): Python tick
+    if pc_id is None:
+        return None  # a plug-in or a subclass: Python tick
     assert isinstance(pc, PassivityController)
     obs = pc.observer
     if type(obs) is not EnergyObserver or obs.ts != pc.ts:
@@ -787,7 +1084,10 @@ def kernel_spec(pc: object, dx_from_v: bool = False) -> tuple[int, np.ndarray, n
         cap = float(pc.alpha_cap)  # type: ignore[attr-defined]
     else:
         cap = _INF
-    params = np.array([pc.ts, 1.0 if obs.power else 0.0, cap, 1.0 if dx_from_v else 0.0])
+    params = np.zeros(PARAMS_SIZE)
+    params[:4] = (pc.ts, 1.0 if obs.power else 0.0, cap, 1.0 if dx_from_v else 0.0)
+    if not geometry_into(pc, params):
+        return None
     state = np.zeros(STATE_SIZE)
     state[0] = obs.energy
     if pc._held is None:  # else the last tick had another dimension: nothing held in 3-D
@@ -795,7 +1095,54 @@ def kernel_spec(pc: object, dx_from_v: bool = False) -> tuple[int, np.ndarray, n
     return pc_id, params, state
 
 
-def write_back(pc: PassivityController, state: np.ndarray, out: np.ndarray | None = None) -> None:
+def geometry_into(pc: PassivityController, params: np.ndarray) -> bool:
+    """Write the geometry ``pc`` holds into the geometry slots of its kernel's ``params``.
+
+    For ``qp`` the pull direction (``params[P_PULL] = 1`` and ``g``, or 0: ``g = f_ref``); for
+    ``prioritized-active-set`` that and ``M⁻¹`` as the PC derived it from its inertia (or from
+    its ``mass`` fallback), the six floats its ``_k3`` reads, so the kernel does the same
+    arithmetic. Other PCs read no geometry: their slots stay as they are.
+
+    Args:
+        pc: A built-in PC (the one :func:`kernel_spec` maps).
+        params: float64[:data:`PARAMS_SIZE`], written in place.
+
+    Returns:
+        False when the PC holds a pull direction or an inertia that is not 3-D (its Python
+        ``_k3`` would refuse it, naming the dimensions; the kernel has no such check).
+    """
+    pc_id = _CLASSES.get(type(pc))
+    if pc_id not in GEOMETRY_IDS:
+        return True
+    g = pc._pull
+    if g is None:
+        params[P_PULL] = 0.0
+        params[P_G : P_G + 3] = 0.0
+    elif g.shape == (3,):
+        params[P_PULL] = 1.0
+        params[P_G : P_G + 3] = g
+    else:
+        return False
+    if pc_id == 9:
+        if not pc._w3:  # type: ignore[attr-defined]
+            return False
+        params[P_MINV : P_MINV + 6] = (
+            pc._w00,  # type: ignore[attr-defined]
+            pc._w01,  # type: ignore[attr-defined]
+            pc._w02,  # type: ignore[attr-defined]
+            pc._w11,  # type: ignore[attr-defined]
+            pc._w12,  # type: ignore[attr-defined]
+            pc._w22,  # type: ignore[attr-defined]
+        )
+    return True
+
+
+def write_back(
+    pc: PassivityController,
+    state: np.ndarray,
+    out: np.ndarray | None = None,
+    params: np.ndarray | None = None,
+) -> None:
     """Copy a compiled run's state into the Python PC, so that it carries on from there.
 
     Args:
@@ -803,13 +1150,21 @@ def write_back(pc: PassivityController, state: np.ndarray, out: np.ndarray | Non
         state: The kernel's state ``[energy, f_held (3)]`` after the run.
         out: The last tick's ``out``; when given, the PC's reused :class:`Dissipation` (what
             its ``step`` last returned) is set from it too.
+        params: The kernel's ``params`` after the run; when given and the PC reads geometry
+            (``qp``, ``prioritized-active-set``), its pull direction is set from the geometry
+            slots (what a compiled tick handed the last tick), as the Python tick leaves it.
 
     Raises:
-        ValueError: if ``state`` (or ``out``) is too short.
+        ValueError: if ``state`` (or ``out``, ``params``) is too short.
     """
     st = np.asarray(state, dtype=np.float64)
     if st.shape != (STATE_SIZE,):
         raise ValueError(f"state must have shape ({STATE_SIZE},), got {st.shape}")
+    if params is not None and _CLASSES.get(type(pc)) in GEOMETRY_IDS:
+        p = np.asarray(params, dtype=np.float64)
+        if p.shape != (PARAMS_SIZE,):
+            raise ValueError(f"params must have shape ({PARAMS_SIZE},), got {p.shape}")
+        pc.set_geometry(p[P_G : P_G + 3].copy() if p[P_PULL] != 0.0 else None)
     pc.observer.energy = float(st[0])
     pc._h0, pc._h1, pc._h2 = (float(x) for x in st[1:4])
     pc._held = None

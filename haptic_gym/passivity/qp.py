@@ -9,6 +9,19 @@ import numpy as np
 from haptic_gym.passivity.base import VV_REST, PassivityController
 
 
+def _dot(x: list[float], y: list[float]) -> float:
+    """``x·y`` summed left to right in plain float arithmetic.
+
+    numpy's dot of short vectors is a BLAS kernel whose rounding (an FMA chain on machines that
+    have one) differs from a plain sum; the compiled ``qp`` (``haptic_gym.passivity.kernels``)
+    sums left to right, and so does this, so the two agree bit for bit.
+    """
+    s = x[0] * y[0]
+    for i in range(1, len(x)):
+        s += x[i] * y[i]
+    return s
+
+
 def max_dissipation_no_pull(
     f: np.ndarray, v: np.ndarray, m: np.ndarray, ts: float, g: np.ndarray | None = None
 ) -> tuple[float, np.ndarray]:
@@ -34,26 +47,28 @@ def max_dissipation_no_pull(
         ``(dissipation in J, the maximizing command)``.
     """
     g = f if g is None else g
+    fl, vl, ml, gl = f.tolist(), v.tolist(), m.tolist(), g.tolist()
     sv = np.sign(v)
     c = np.where(sv != 0.0, -m * sv, m * np.sign(g))
+    cl = c.tolist()
     # a pull direction with no direction (|g| < 1e-15) cannot be pulled against
-    floor = min(0.0, float(g @ f))
-    deficit = floor - float(g @ c) if float(g @ g) > VV_REST else 0.0
+    floor = min(0.0, _dot(gl, fl))
+    deficit = floor - _dot(gl, cl) if _dot(gl, gl) > VV_REST else 0.0
     if deficit > 0.0:
         # Axes where c_i opposes g_i can move by up to 2 m_i towards m_i sign(g_i).
         movable = np.flatnonzero((c * g) < 0.0)
         with np.errstate(over="ignore"):
             ratio = np.abs(v[movable]) / np.abs(g[movable])
-        for i in movable[np.argsort(ratio, kind="stable")]:
-            gain_per_unit = abs(g[i])
+        for i in movable[np.argsort(ratio, kind="stable")].tolist():
+            gain_per_unit = abs(gl[i])
             need = deficit / gain_per_unit
-            if need <= 2.0 * m[i]:  # this axis closes the deficit: solve g·c = floor for it
-                c[i] = 0.0
-                c[i] = min(m[i], max(-m[i], (floor - float(g @ c)) / g[i]))
+            if need <= 2.0 * ml[i]:  # this axis closes the deficit: solve g·c = floor for it
+                cl[i] = 0.0
+                cl[i] = min(ml[i], max(-ml[i], (floor - _dot(gl, cl)) / gl[i]))
                 break
-            c[i] += 2.0 * m[i] * np.sign(g[i])
-            deficit -= 2.0 * m[i] * gain_per_unit
-    return ts * (float(f @ v) - float(v @ c)), c
+            cl[i] += 2.0 * ml[i] * (1.0 if gl[i] > 0.0 else -1.0)  # g_i != 0: c_i g_i < 0
+            deficit -= 2.0 * ml[i] * gain_per_unit
+    return ts * (_dot(fl, vl) - _dot(vl, cl)), np.array(cl)
 
 
 def _project_knapsack(
@@ -76,7 +91,7 @@ def _project_knapsack(
         return [min(max(r[i] - lam * a[i], -m[i]), m[i]) for i in range(n)]
 
     def phi(c: list[float]) -> float:
-        return sum(a[i] * c[i] for i in range(n))
+        return _dot(a, c)
 
     c = at(0.0)
     p0 = phi(c)
@@ -152,32 +167,38 @@ class QPController(PassivityController):
         demand = -e
         d_max, c_lp = max_dissipation_no_pull(f, v, m, ts, g)
         target = min(demand, d_max)
+        # dot products summed left to right (_dot), as the compiled kernel does: bit-equal
+        fl, vl, ml = f.tolist(), v.tolist(), m.tolist()
+        fv = _dot(fl, vl)
         f_in = np.clip(f, -m, m)
-        diss_of = lambda c: ts * float(f @ v - v @ c)  # noqa: E731
-        if target <= 0.0 or diss_of(f_in) >= target or float(v @ v) <= VV_REST:
+
+        def diss_of(c: np.ndarray) -> float:
+            return ts * (fv - _dot(vl, c.tolist()))
+
+        if target <= 0.0 or diss_of(f_in) >= target or _dot(vl, vl) <= VV_REST:
             return f_in, diss_of(f_in), 0.0, 0.0  # nothing asked, or at rest (as the others)
-        if float(g @ g) <= VV_REST:
+        gl = g.tolist()
+        if _dot(gl, gl) <= VV_REST:
             f_pull = np.zeros_like(f)  # no direction: nothing to pull against
         else:
             f_pull = g
+        pl = f_pull.tolist()
         # no pull: f_pull·c >= floor (0, or the reference's own pull if it already pulls)
-        floor = min(0.0, float(f_pull @ f))
+        floor = min(0.0, _dot(pl, fl))
         # Exact solve. KKT: c = clip(f - λ a + μ f_pull, -m, m) with λ, μ >= 0, where a·c <= β
         # is the dissipation constraint. μ = 0 first; if that pulls, find the μ that makes
         # f_pull·c = floor (a non-decreasing function of μ: the derivative of the concave dual).
         a = (ts * v).tolist()
-        beta = ts * float(f @ v) - target * (1.0 - 1e-12)
-        fl, gl, ml = f.tolist(), f_pull.tolist(), m.tolist()
+        beta = ts * fv - target * (1.0 - 1e-12)
         cl, lam = _project_knapsack(fl, a, beta, ml)
-        if lam != math.inf and sum(g * x for g, x in zip(gl, cl, strict=True)) < floor:
+        if lam != math.inf and _dot(pl, cl) < floor:
             from scipy.optimize import brentq
 
             def shifted(mu: float) -> list[float]:
-                return [fi + mu * gi for fi, gi in zip(fl, gl, strict=True)]
+                return [fi + mu * gi for fi, gi in zip(fl, pl, strict=True)]
 
             def pull(mu: float) -> float:
-                c_mu = _project_knapsack(shifted(mu), a, beta, ml)[0]
-                return sum(g * x for g, x in zip(gl, c_mu, strict=True)) - floor
+                return _dot(pl, _project_knapsack(shifted(mu), a, beta, ml)[0]) - floor
 
             hi_mu = 1.0
             # a tiny f_ref component against a large limit needs a large μ (~ f_max_i/|f_i|)
@@ -189,12 +210,13 @@ class QPController(PassivityController):
             else:
                 lam = math.inf
         c = np.array(cl) if lam != math.inf else c_lp.copy()  # inf: the LP's optimum
-        pull_now = float(f_pull @ c)
+        pp = _dot(pl, pl)
+        pull_now = _dot(pl, c.tolist())
         if pull_now < floor:  # rounding: remove the component that pulls
-            c = np.clip(c - ((pull_now - floor) / float(f_pull @ f_pull)) * f_pull, -m, m)
+            c = np.clip(c - ((pull_now - floor) / pp) * f_pull, -m, m)
         # rounding scale of f_pull·c: a pull below it is no pull
-        pull_tol = -1e-12 * float(np.linalg.norm(f_pull)) * (float(np.linalg.norm(m)) + 1.0)
-        if diss_of(c) < target * (1.0 - 1e-9) or float(f_pull @ c) - floor < pull_tol:
+        pull_tol = -1e-12 * math.sqrt(pp) * (math.sqrt(_dot(ml, ml)) + 1.0)
+        if diss_of(c) < target * (1.0 - 1e-9) or _dot(pl, c.tolist()) - floor < pull_tol:
             # Degenerate references (components 1e10 apart) lose the target to cancellation in
             # clip(f + μ f - λ a) (the solve aims at 1 - 1e-12 of it); move towards the LP
             # point, which meets both constraints.
@@ -202,7 +224,10 @@ class QPController(PassivityController):
             for _ in range(60):
                 mid = 0.5 * (lo + hi)
                 cm = c + mid * (c_lp - c)
-                if diss_of(cm) >= target * (1.0 - 1e-9) and float(f_pull @ cm) - floor >= pull_tol:
+                if (
+                    diss_of(cm) >= target * (1.0 - 1e-9)
+                    and _dot(pl, cm.tolist()) - floor >= pull_tol
+                ):
                     hi = mid
                 else:
                     lo = mid
