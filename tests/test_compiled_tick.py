@@ -1,9 +1,11 @@
 """The compiled tick equals the Python tick: every built-in PC, both observers, both ports.
 
 The kernel (:mod:`haptic_gym.loop.kernel`) mirrors :func:`haptic_gym.loop.tick.run_python`
-operation for operation, so whole episodes agree to rounding (the closed forms bit for bit;
-``qp``'s kernel sums where the Python PC calls ``np.dot``). A plug-in PC runs through the Python
-tick; asking for the compiled tick with one is refused in one line.
+operation for operation, so whole episodes agree to rounding (bit for bit in practice: the PC
+kernels do the Python PCs' arithmetic, ``qp``'s dot products included). PCs that read the port
+geometry (``prioritized-active-set``, ``qp`` built with ``geometry=True``) get the same pull
+direction and inertia from both ticks. A plug-in PC runs through the Python tick; asking for the
+compiled tick with one is refused in one line.
 """
 
 from __future__ import annotations
@@ -24,10 +26,20 @@ WALL = -0.17
 FIELDS = ("q", "qdot", "f_ref", "f_cmd", "tau_cmd", "tau_applied", "energy_obs", "energy_true")
 
 
+#: Every built-in PC, and qp once more with the port's pull direction (geometry=True).
+CASES = [*BUILTIN, "qp-geometry"]
+
+
+def make(name: str, observer: str = "displacement"):
+    if name == "qp-geometry":
+        return make_controller("qp", observer=observer, geometry=True)
+    return make_controller(name, observer=observer)
+
+
 def episode(tick, pc, port="joint", sensing=None, ticks=2000, observer="displacement"):
     """Approach, press and slide on the active wall, run in operator steps of 20 ticks."""
     loop = HapticLoop(
-        make_controller(pc, observer=observer) if isinstance(pc, str) else pc,
+        make(pc, observer=observer) if isinstance(pc, str) else pc,
         wall=Wall(height=WALL, active=True),
         port=port,
         sensing=sensing,
@@ -50,13 +62,13 @@ def assert_same(a: dict, b: dict, rtol: float, atol: float) -> None:
 
 @pytest.mark.parametrize("port", ["joint", "cartesian"])
 @pytest.mark.parametrize("observer", ["displacement", "power"])
-@pytest.mark.parametrize("name", [n for n in BUILTIN if n in kernel.KERNEL_IDS])
+@pytest.mark.parametrize("name", CASES)
 def test_compiled_equals_python(name: str, observer: str, port: str) -> None:
+    assert kernel.supports(make(name))  # every built-in PC has a kernel form
     lp, a, sa = episode("python", name, port, observer=observer)
     lc, b, sb = episode("compiled", name, port, observer=observer)
     assert (lp.tick_kind, lc.tick_kind) == ("python", "compiled")
     assert a["contact"].mean() > 0.3  # the episode did press on the wall
-    # rounding only: closed forms agree bit for bit, qp to its kernel's summation order
     assert_same(a, b, rtol=1e-12, atol=1e-12)
     for x, y in zip(sa, sb, strict=True):
         assert x.ticks == y.ticks and x.contact_ticks == y.contact_ticks
@@ -66,6 +78,12 @@ def test_compiled_equals_python(name: str, observer: str, port: str) -> None:
     assert lc.pc.energy == pytest.approx(lp.pc.energy, rel=1e-9, abs=1e-15)
     assert lc.last_force == pytest.approx(lp.last_force, rel=1e-9, abs=1e-12)
     assert lc.last_xdot == pytest.approx(lp.last_xdot, rel=1e-9, abs=1e-12)
+    if lp.pc.uses_geometry:  # and holds the geometry the Python tick left it
+        if lp.pc._pull is None:
+            assert lc.pc._pull is None
+        else:
+            np.testing.assert_allclose(lc.pc._pull, lp.pc._pull, rtol=1e-12)
+        np.testing.assert_allclose(lc.pc._inertia, lp.pc._inertia, rtol=1e-12)
 
 
 @pytest.mark.parametrize("sensing", ["realistic", {"velocity": "lsq"}, {"delay_ticks": 3}])

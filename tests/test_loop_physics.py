@@ -7,6 +7,7 @@ import pytest
 
 from haptic_gym.envs.bench import drop_test
 from haptic_gym.loop import DEFAULT_INTEGRATOR, DEFAULT_SUBSTEPS, TRACE_FIELDS, HapticLoop
+from haptic_gym.loop import kernel as loop_kernel
 from haptic_gym.passivity import make_controller
 from haptic_gym.world.hand import HandImpedance
 from haptic_gym.world.wall import Wall
@@ -174,7 +175,8 @@ def test_geometry_pc_never_pulls_in_the_walls_frame(port: str) -> None:
         assert not loop.diverged
         out[name] = (loop.trace, loop.tick_kind)
     tr, kind = out["prioritized-active-set"]
-    assert kind == "python"  # a PC that reads the geometry runs through the Python tick
+    # a PC that reads the geometry has a kernel: the compiled tick hands it g and M too
+    assert kind == ("compiled" if loop_kernel.AVAILABLE else "python")
     c = tr["contact"]
     assert c.mean() > 0.5
     pull = (tr["f_cmd_cart"][:, 2] < -1e-9) & c

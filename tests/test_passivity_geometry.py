@@ -8,7 +8,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from pc_strategies import TS, geometries, ticks
 
-from haptic_gym.passivity import BUILTIN, PassivityController, make_controller
+from haptic_gym.passivity import BUILTIN, PassivityController, kernels, make_controller
 from haptic_gym.passivity.qp import max_dissipation_no_pull
 
 NAME = "prioritized-active-set"
@@ -331,8 +331,18 @@ def test_bench_scores_the_geometry_pc_against_qp_with_the_same_pull_direction():
 
     table = bench_controllers(n_ticks=40, qp_ticks=5)
     assert "| share of qp |" in table and "| ticks pulling along g |" in table
-    row = next(line for line in table.splitlines() if line.startswith(f"| {NAME} (g, M) |"))
-    cells = [x.strip() for x in row.strip("|").split("|")]
-    assert cells[6] == "0.0%" and cells[8] == "0.0%"  # never outside the box, never pulls along g
-    assert 0.0 < float(cells[5]) <= 1.0 + 1e-9  # never above qp on the same problem
+    lines = table.splitlines()
+    head = next(line for line in lines if line.startswith("| controller |"))
+    row = next(line for line in lines if line.startswith(f"| {NAME} (g, M) |"))
+    cells = dict(
+        zip(
+            (x.strip() for x in head.strip("|").split("|")),
+            (x.strip() for x in row.strip("|").split("|")),
+            strict=True,
+        )
+    )  # by column name: the table gained a column (ns/step compiled)
+    # never outside the box, never pulls along g
+    assert cells["ticks outside box"] == "0.0%" and cells["ticks pulling along g"] == "0.0%"
+    assert 0.0 < float(cells["share of qp"]) <= 1.0 + 1e-9  # never above qp on the same problem
+    assert cells["ns/step compiled"] != "n/a" or not kernels.AVAILABLE  # it has a kernel now
     assert any(line.startswith("| qp-geometry (g) |") for line in table.splitlines())

@@ -44,9 +44,9 @@ EXTRA = {
 }
 
 
-#: Built-in PCs that read the port geometry and have no kernel yet: they run through the
-#: Python tick (issue 13's kernel form is pending; this list must shrink, never grow).
-NO_KERNEL_YET = ("prioritized-active-set",)
+#: Built-in PCs that have no kernel yet and run through the Python tick (this list must stay
+#: empty: every built-in PC has a kernel form, the geometry PCs included).
+NO_KERNEL_YET = ()
 KERNEL_PCS = tuple(n for n in BUILTIN if n not in NO_KERNEL_YET)
 
 
@@ -278,9 +278,7 @@ def test_observer_work_kernel_matches_energy_observer():
 def test_kernel_spec_maps_every_builtin_and_its_parameters():
     assert sorted(K.PC_IDS) == sorted(KERNEL_PCS)
     assert sorted(K.PC_IDS.values()) == list(range(len(KERNEL_PCS)))
-    for name in NO_KERNEL_YET:
-        assert K.kernel_spec(make_controller(name)) is None
-    assert K.kernel_spec(make_controller("qp", geometry=True)) is None  # reads g: Python tick
+    assert NO_KERNEL_YET == ()
     for name in KERNEL_PCS:
         pc = make_controller(name, ts=1e-3, observer="power")
         pc_id, params, state = K.kernel_spec(pc)
@@ -291,6 +289,36 @@ def test_kernel_spec_maps_every_builtin_and_its_parameters():
     assert K.kernel_spec(pbs)[1][2] == pytest.approx(2 * 0.3 / 1e-3, rel=1e-15)
     assert K.kernel_spec(make_controller("prioritized-box"))[1][2] == np.inf
     assert K.kernel_spec(make_controller("prioritized"))[1][1] == 0.0
+    for name in KERNEL_PCS:  # the closed forms read no geometry: their slots stay empty
+        if K.PC_IDS[name] not in K.GEOMETRY_IDS:
+            assert not K.kernel_spec(make_controller(name))[1][K.P_PULL :].any()
+
+
+def test_kernel_spec_carries_the_geometry_the_pc_holds():
+    pas = make_controller("prioritized-active-set", mass=0.25)
+    params = K.kernel_spec(pas)[1]
+    assert params[K.P_PULL] == 0.0  # no pull direction: g = f_ref
+    np.testing.assert_array_equal(params[K.P_MINV :], [4.0, 0.0, 0.0, 4.0, 0.0, 4.0])  # 1/mass
+    g = np.array([1.0, -2.0, 0.5])
+    inertia = np.array([[4.0, 2.0, 0.0], [2.0, 4.0, 1.0], [0.0, 1.0, 3.0]]) * 1e-3
+    pas.set_geometry(g, inertia)
+    params = K.kernel_spec(pas)[1]
+    assert params[K.P_PULL] == 1.0
+    np.testing.assert_array_equal(params[K.P_G : K.P_G + 3], g)
+    w00, w01, w02, w11, w12, w22 = params[K.P_MINV :]
+    w = np.array([[w00, w01, w02], [w01, w11, w12], [w02, w12, w22]])
+    np.testing.assert_allclose(w, np.linalg.inv(inertia), rtol=1e-12)
+    pas.set_geometry(np.array([1.0, 2.0]))  # 2-D: its _k3 refuses it, so there is no kernel
+    assert K.kernel_spec(pas) is None
+    pas.set_geometry(None, np.eye(2))
+    assert K.kernel_spec(pas) is None
+    for geometry in (True, False):  # a pull direction set by hand is used either way
+        qp = make_controller("qp", geometry=geometry)
+        assert K.kernel_spec(qp)[1][K.P_PULL] == 0.0
+        qp.set_geometry(np.array([0.0, 0.0, 2.0]), np.eye(3))
+        params = K.kernel_spec(qp)[1]
+        assert params[K.P_PULL] == 1.0 and params[K.P_G + 2] == 2.0
+        assert not params[K.P_MINV :].any()  # qp ignores the inertia
 
 
 def test_kernel_spec_refuses_plug_ins_and_subclasses():
@@ -411,3 +439,123 @@ def test_kernels_are_compiled_with_an_on_disk_cache():
     K.pc_step(pc_id, params, state, x, x, x, x, x, np.zeros(K.OUT_SIZE))
     cache_dir = Path(K.pc_step._cache.cache_path)
     assert list(cache_dir.glob("kernels.pc_step-*.nbi")), f"no pc_step index in {cache_dir}"
+
+
+# ---------------------------------------------------------------- the geometry PCs
+GEOMETRY_PCS = [
+    pytest.param("prioritized-active-set", {}, id="prioritized-active-set"),
+    pytest.param(
+        "prioritized-active-set",
+        {"mass": 0.5, "ts": 1e-3, "observer": "power"},
+        id="prioritized-active-set-mass=0.5-ts=1e-3-power",
+    ),
+    pytest.param("qp", {"geometry": True}, id="qp-geometry"),
+    pytest.param("qp", {"geometry": True, "ts": 1e-3}, id="qp-geometry-ts=1e-3"),
+]
+
+
+def _spd(rng, scale):
+    b = rng.standard_normal((3, 3))
+    m = scale * (b @ b.T + rng.uniform(0.01, 1.0) * np.eye(3))
+    return 0.5 * (m + m.T)
+
+
+def _edge_geometry(rng, f):
+    """A pull direction (or None: ``g = f_ref``) and an inertia (SPD 3×3, a scalar, or None:
+    the PC's fallback) for one tick, drawn to hit the walk's branches."""
+    kind = rng.integers(8)
+    fn = f / np.linalg.norm(f) if f @ f > 0 else np.array([0.0, 0.0, 1.0])
+    w = rng.standard_normal(3)
+    if kind == 0:
+        g = None
+    elif kind in (1, 2):  # the joint-port wall geometry: g = J⁻¹ f_wall = (JᵀJ)⁻¹ f_ref
+        jac = rng.standard_normal((3, 3)) + rng.uniform(0.2, 2.0) * np.eye(3)
+        g = np.linalg.solve(jac.T @ jac, f) if f @ f > 0 else jac[:, 2].copy()
+    elif kind == 3:  # anything, either sign against f
+        g = w * 10.0 ** rng.uniform(-3, 3)
+    elif kind == 4:  # against f: the reference already pulls
+        g = -rng.uniform(0.1, 10.0) * fn + 0.1 * w
+    elif kind == 5:  # no direction, or almost none
+        g = w * rng.choice([0.0, 1e-16, 1e-14])
+    elif kind == 6:  # one axis only
+        g = np.zeros(3)
+        g[rng.integers(3)] = w[0]
+    else:  # orthogonal to f
+        g = w - (w @ fn) * fn
+    kind = rng.integers(4)
+    if kind == 0:
+        inertia = None
+    elif kind == 1:
+        inertia = float(10.0 ** rng.uniform(-4, 0))
+    elif kind == 2:
+        inertia = np.diag(10.0 ** rng.uniform(-4, 0, 3))
+    else:
+        inertia = _spd(rng, 10.0 ** rng.uniform(-4, -1))
+    return g, inertia
+
+
+@pytest.mark.parametrize(("name", "kw"), GEOMETRY_PCS)
+def test_geometry_kernels_match_python_on_edge_ticks(name, kw):
+    """Random pull directions and SPD inertias, handed over through the params' geometry slots
+    (kernel_spec after set_geometry): the kernel decides what Python decides. No conditioning
+    allowance for qp: it sums as its kernel does."""
+    pc = make_controller(name, **kw)
+    ref = make_controller(name, **kw)  # the same PC with g = f_ref: does g change anything?
+    rng = np.random.default_rng(abs(hash((name, tuple(kw.items()), "geometry"))) % 2**32)
+    out = np.full(K.OUT_SIZE, np.nan)
+    changed = 0
+    for i in range(3000 if name != "qp" else 1500):
+        f, v, e, m = _edge_tick(rng)
+        g, inertia = _edge_geometry(rng, f)
+        pc.set_geometry(g, inertia)
+        ref.set_geometry(None, inertia)
+        pc_id, params, _ = K.kernel_spec(pc)
+        res = pc.dissipate(f, v, e, m)
+        assert K.pc_dissipate(pc_id, params, f, v, e, m, out) == K.OK
+        what = f"{name} {kw} tick {i}: f={f!r} v={v!r} e={e!r} m={m!r} g={g!r} M={inertia!r}"
+        _assert_matches(out, res, f, m, what)
+        changed += not np.allclose(ref.dissipate(f, v, e, m).f_cmd, res.f_cmd, rtol=1e-9)
+    assert changed > 50, f"{name}: the pull direction changed the command on {changed} ticks only"
+
+
+@pytest.mark.parametrize("observer", ["displacement", "power"])
+@pytest.mark.parametrize(
+    ("name", "kw"), [("prioritized-active-set", {}), ("qp", {"geometry": True})]
+)
+def test_geometry_step_sequences_match_python(name, kw, observer):
+    """As a loop drives them: the inertia once per run (every 100 ticks; geometry_into), the pull
+    direction every tick (written into the params' slots, None now and then), pc_step against
+    set_geometry + step; write_back then leaves the PC holding the last tick's g."""
+    rng = np.random.default_rng(23 + (name == "qp") + 2 * (observer == "power"))
+    pc = make_controller(name, observer=observer, **kw)
+    pc.reset(-1e-3)
+    pc_id, params, state = K.kernel_spec(pc)
+    out = np.full(K.OUT_SIZE, np.nan)
+    n = 1000 if name != "qp" else 400
+    f_ref, v, m, dx, _ = _sequence(rng, n)
+    jac = rng.standard_normal((3, 3)) + 1.5 * np.eye(3)
+    jtj = jac.T @ jac
+    acted = 0
+    for k in range(n):
+        if k % 100 == 0:
+            pc.set_geometry(None, _spd(rng, 3e-3))
+            assert K.geometry_into(pc, params)
+        g = None if rng.random() < 0.2 else np.linalg.solve(jtj, f_ref[k] + 0.3 * v[k])
+        if g is None:
+            params[K.P_PULL] = 0.0
+        else:
+            params[K.P_PULL] = 1.0
+            params[K.P_G : K.P_G + 3] = g
+        pc.set_geometry(g)
+        res = pc.step(f_ref[k], v[k], m, dx[k])
+        assert K.pc_step(pc_id, params, state, f_ref[k], v[k], m, dx[k], state[1:4], out) == K.OK
+        _assert_matches(out, res, f_ref[k], m, f"{name}/{observer} tick {k}")
+        acted += res.dissipated > 0.0
+    assert acted > 10
+    other = make_controller(name, observer=observer, **kw)
+    K.write_back(other, state, out, params)
+    assert abs(other.energy - pc.energy) <= REL * abs(pc.energy) + ABS
+    if g is None:
+        assert other._pull is None
+    else:
+        np.testing.assert_allclose(other._pull, g, rtol=1e-15)
