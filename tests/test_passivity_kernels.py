@@ -56,42 +56,25 @@ def _controllers():
             yield pytest.param(name, kw, id=f"{name}-{'-'.join(f'{k}={v}' for k, v in kw.items())}")
 
 
-def _assert_matches(out, res, f_ref, f_max, what, cond=(0.0, 0.0)):
+def _assert_matches(out, res, f_ref, f_max, what):
     """``out`` (kernel) equals the Dissipation ``res`` (Python) to REL relative, ABS floor.
 
-    ``cond``: the scales (N, J) the command and the dissipation are known to when the problem
-    sets them rather than the values themselves; see :func:`_qp_conditioning`.
+    No allowance for ill-conditioned problems: every kernel does its Python PC's arithmetic in
+    the same order (``qp`` sums its dot products left to right in both forms, ``qp._dot``), so
+    the two agree to the last bit; REL only keeps the comparison a tolerance.
     """
     c = res.f_cmd
-    scale_c = max(np.max(np.abs(c)), np.max(np.abs(f_ref)), np.max(np.abs(f_max)), cond[0])
+    scale_c = max(np.max(np.abs(c)), np.max(np.abs(f_ref)), np.max(np.abs(f_max)))
     ref = [*c, res.energy, res.dissipated, res.alpha, res.alpha_o]
     scales = [scale_c] * 3 + [
         abs(res.energy),
-        max(abs(res.dissipated), abs(res.energy), cond[1]),
+        max(abs(res.dissipated), abs(res.energy)),
         abs(res.alpha),
         abs(res.alpha_o),
     ]
     names = ["f_cmd[0]", "f_cmd[1]", "f_cmd[2]", "energy", "dissipated", "alpha", "alpha_o"]
     for k, p, s, n in zip(out[:7], ref, scales, names, strict=True):
         assert abs(k - p) <= REL * s + ABS, f"{what}: {n} kernel {k!r} != python {p!r}"
-
-
-def _qp_conditioning(name, ts, f_ref, v, res):
-    """The scales ``qp``'s answer is determined to (the closed forms are the same arithmetic in
-    both and need none: they come out bit-equal).
-
-    ``qp`` forms its dissipation as ``Ts (f·v - v·c)``, known to rounding of
-    ``D = Ts |v| (|f| + |c|)`` only, and numpy's 3-element dot rounds differently from a plain
-    sum (it is a BLAS FMA chain on this machine). The command's free axis ``i`` is then
-    fixed by that dissipation divided by ``Ts |v_i|``: a rounding in ``D`` moves it by up to
-    ``D / (Ts min |v_i|)``.
-    """
-    if name != "qp":
-        return 0.0, 0.0
-    nz = np.abs(v[v != 0.0])
-    d = ts * np.linalg.norm(v) * (np.linalg.norm(f_ref) + np.linalg.norm(res.f_cmd))
-    with np.errstate(over="ignore", divide="ignore"):  # a subnormal |v_i|: no bound at all
-        return (d / (ts * nz.min()) if nz.size else 0.0), d
 
 
 def _edge_tick(rng):
@@ -158,7 +141,7 @@ def test_dissipate_kernel_matches_python_on_edge_ticks(name, kw):
         res = pc.dissipate(f, v, e, m)
         assert K.pc_dissipate(pc_id, params, f, v, e, m, out) == K.OK
         what = f"{name} {kw} tick {i}: f={f!r} v={v!r} e={e!r} m={m!r}"
-        _assert_matches(out, res, f, m, what, _qp_conditioning(name, pc.ts, f, v, res))
+        _assert_matches(out, res, f, m, what)
 
 
 @pytest.mark.parametrize("name", KERNEL_PCS)
@@ -170,7 +153,7 @@ def test_dissipate_kernel_matches_python_property(name, tick):
     out = np.full(K.OUT_SIZE, np.nan)
     assert K.pc_dissipate(pc_id, params, f, v, e, m, out) == K.OK
     res = pc.dissipate(f, v, e, m)
-    _assert_matches(out, res, f, m, name, _qp_conditioning(name, pc.ts, f, v, res))
+    _assert_matches(out, res, f, m, name)
 
 
 def _sequence(rng, n):
@@ -219,9 +202,7 @@ def test_step_sequences_match_python(name, observer, use_held, use_dx):
         )
         assert st_ == K.OK
         what = f"{name}/{observer} tick {k}"
-        _assert_matches(
-            out, res, f_ref[k], m, what, _qp_conditioning(name, pc.ts, f_ref[k], v[k], res)
-        )
+        _assert_matches(out, res, f_ref[k], m, what)
         e = pc.energy
         assert abs(state[0] - e) <= REL * max(abs(e), abs(res.energy)) + ABS, what
         np.testing.assert_allclose(state[1:4], res.f_cmd, rtol=REL, atol=1e-12 * np.max(m))
@@ -403,8 +384,7 @@ def test_pc_step_runs_inside_a_compiled_loop():
         assert run(pc_id, params, state, f_ref, v, m, dx, outs) == -1
         for k in range(1000):
             res = pc.step(f_ref[k], v[k], m, dx[k])
-            cond = _qp_conditioning(name, pc.ts, f_ref[k], v[k], res)
-            _assert_matches(outs[k], res, f_ref[k], m, f"{name} {k}", cond)
+            _assert_matches(outs[k], res, f_ref[k], m, f"{name} {k}")
         assert abs(state[0] - pc.energy) <= REL * abs(pc.energy) + ABS
 
 
@@ -422,8 +402,7 @@ def test_pc_run_replays_python_step(name, observer):
     assert K.pc_run(pc_id, params, state, f_ref, v, f_max, outs) == 250
     for k in range(250):
         res = pc.step(f_ref[k], v[k], m)
-        cond = _qp_conditioning(name, pc.ts, f_ref[k], v[k], res)
-        _assert_matches(outs[k], res, f_ref[k], m, f"{name}/{observer} {k}", cond)
+        _assert_matches(outs[k], res, f_ref[k], m, f"{name}/{observer} {k}")
     assert abs(state[0] - pc.energy) <= REL * abs(pc.energy) + ABS
     np.testing.assert_array_equal(outs[250:], 0.0)
 
@@ -497,8 +476,7 @@ def _edge_geometry(rng, f):
 @pytest.mark.parametrize(("name", "kw"), GEOMETRY_PCS)
 def test_geometry_kernels_match_python_on_edge_ticks(name, kw):
     """Random pull directions and SPD inertias, handed over through the params' geometry slots
-    (kernel_spec after set_geometry): the kernel decides what Python decides. No conditioning
-    allowance for qp: it sums as its kernel does."""
+    (kernel_spec after set_geometry): the kernel decides what Python decides."""
     pc = make_controller(name, **kw)
     ref = make_controller(name, **kw)  # the same PC with g = f_ref: does g change anything?
     rng = np.random.default_rng(abs(hash((name, tuple(kw.items()), "geometry"))) % 2**32)
