@@ -71,22 +71,50 @@ def _empty_call_ns(reps: int = 200_000) -> float:
 
 
 def _compiled_step_s(
-    pc: PassivityController, f_ref: np.ndarray, v: np.ndarray, f_max: np.ndarray
+    pc: PassivityController,
+    f_ref: np.ndarray,
+    v: np.ndarray,
+    f_max: np.ndarray,
+    pull_dir: np.ndarray | None = None,
+    inertia: np.ndarray | None = None,
 ) -> float | None:
-    """Seconds per ``pc_step`` inside a compiled loop, best of 3; None without a kernel."""
+    """Seconds per ``pc_step`` inside a compiled loop, best of 3; None without a kernel.
+
+    The replay starts from a reset PC, as the timed Python ``step`` runs do; a PC with
+    ``uses_geometry`` gets each tick's ``pull_dir`` and ``inertia`` (``kernels.pc_run_geometry``,
+    the rows derived through the PC's own ``set_geometry`` outside the timing), as the Python
+    runs do. Leaves ``pc`` reset.
+    """
+    pc.reset()
     spec = kernels.kernel_spec(pc) if kernels.AVAILABLE else None
     if spec is None:
         return None
     pc_id, params, state = spec
-    outs = np.zeros((f_ref.shape[0], kernels.OUT_SIZE))
-    run = kernels.pc_run
-    run(pc_id, params, state.copy(), f_ref[:1], v[:1], f_max[:1], outs[:1])  # compile / load
+    n = f_ref.shape[0]
+    outs = np.zeros((n, kernels.OUT_SIZE))
+    if pc.uses_geometry and pull_dir is not None and inertia is not None:
+        geom = np.zeros((n, kernels.GEOMETRY_SIZE))
+        row = params.copy()
+        for k in range(n):
+            pc.set_geometry(pull_dir[k], inertia[k])
+            kernels.geometry_into(pc, row)
+            geom[k] = row[kernels.P_PULL :]
+
+        def run(st: np.ndarray, k: int) -> None:
+            kernels.pc_run_geometry(pc_id, params, st, f_ref[:k], v[:k], f_max[:k], geom[:k], outs)
+
+    else:
+
+        def run(st: np.ndarray, k: int) -> None:
+            kernels.pc_run(pc_id, params, st, f_ref[:k], v[:k], f_max[:k], outs)
+
+    run(state.copy(), 1)  # compile / load
     best = np.inf
     for _ in range(3):
         st = state.copy()
         t0 = time.perf_counter()
-        run(pc_id, params, st, f_ref, v, f_max, outs)
-        best = min(best, (time.perf_counter() - t0) / f_ref.shape[0])
+        run(st, n)
+        best = min(best, (time.perf_counter() - t0) / n)
     return best
 
 
@@ -151,7 +179,9 @@ def bench_controllers(n_ticks: int = 10_000, seed: int = 0, qp_ticks: int | None
                     step(fr[k], vv[k], fm[k])
             best = min(best, (time.perf_counter() - t0) / reps - t_geo)
         timings[name] = best
-        t_compiled = _compiled_step_s(pc, f_ref[:reps], v[:reps], f_max[:reps])
+        t_compiled = _compiled_step_s(
+            pc, f_ref[:reps], v[:reps], f_max[:reps], pull_dir[:reps], inertia[:reps]
+        )
         # The float kernel alone (what a loop holding plain floats pays), 3-DoF.
         kern = pc._k3
         args = [
@@ -220,7 +250,8 @@ def bench_controllers(n_ticks: int = 10_000, seed: int = 0, qp_ticks: int | None
         lines.append("compiled kernels: numba is not installed (pip install haptic-gym[fast])")
     else:
         lines.append(
-            "ns/step compiled: the step kernel replayed in compiled code (kernels.pc_run), "
-            "timed after its first call (compilation, or loading the on-disk cache)"
+            "ns/step compiled: the step kernel replayed in compiled code from a reset PC, as "
+            "step() above (kernels.pc_run; pc_run_geometry with each tick's g and M for the "
+            "(g, M) rows), timed after its first call (compilation, or loading the on-disk cache)"
         )
     return "\n".join(lines)

@@ -411,7 +411,7 @@ def test_pc_run_replays_python_step(name, observer):
 def test_kernels_are_compiled_with_an_on_disk_cache():
     from numba.core.caching import FunctionCache
 
-    for fn in (K.pc_step, K.pc_dissipate, K.pc_run, K.observer_work):
+    for fn in (K.pc_step, K.pc_dissipate, K.pc_run, K.pc_run_geometry, K.observer_work):
         assert isinstance(fn._cache, FunctionCache), f"{fn.__name__} is not cache=True"
     pc_id, params, state = K.kernel_spec(make_controller("tdpa"))
     x = np.ones(3)
@@ -537,3 +537,38 @@ def test_geometry_step_sequences_match_python(name, kw, observer):
         assert other._pull is None
     else:
         np.testing.assert_allclose(other._pull, g, rtol=1e-15)
+
+
+@pytest.mark.parametrize(
+    ("name", "kw"), [("prioritized-active-set", {}), ("qp", {"geometry": True})]
+)
+def test_pc_run_geometry_replays_set_geometry_and_step(name, kw):
+    rng = np.random.default_rng(31 + (name == "qp"))
+    n = 300
+    f_ref, v, m, _, _ = _sequence(rng, n)
+    f_max = np.tile(m, (n, 1))
+    pc = make_controller(name, **kw)
+    pc.reset(-1e-3)
+    pc_id, params, state = K.kernel_spec(pc)
+    geom = np.zeros((n, K.GEOMETRY_SIZE))
+    gs, ms = [], []
+    row = params.copy()
+    for k in range(n):
+        g = None if k % 7 == 0 else rng.standard_normal(3)
+        inertia = _spd(rng, 3e-3)
+        gs.append(g)
+        ms.append(inertia)
+        pc.set_geometry(g, inertia)
+        assert K.geometry_into(pc, row)
+        geom[k] = row[K.P_PULL :]
+    outs = np.zeros((n, K.OUT_SIZE))
+    assert K.pc_run_geometry(pc_id, params, state, f_ref, v, f_max, geom, outs) == -1
+    pc.reset(-1e-3)
+    acted = 0
+    for k in range(n):
+        pc.set_geometry(gs[k], ms[k])
+        res = pc.step(f_ref[k], v[k], m)
+        _assert_matches(outs[k], res, f_ref[k], m, f"{name} {k}")
+        acted += res.dissipated > 0.0
+    assert acted > 10
+    assert abs(state[0] - pc.energy) <= REL * abs(pc.energy) + ABS

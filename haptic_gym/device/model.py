@@ -77,6 +77,10 @@ INTEGRATORS: dict[str, mujoco.mjtIntegrator] = {
 #: Default handle position (m, base frame): the platform body's reference position.
 HOME = (0.0, 0.0, -0.15)
 
+# efc_type of an equality constraint, as a plain int: numpy compares an int array against the
+# enum object through a slow conversion (~15 µs a call)
+_CNSTR_EQUALITY = int(mujoco.mjtConstraint.mjCNSTR_EQUALITY)
+
 
 def model_path() -> str:
     """Filesystem path of the packaged ``delta.xml``."""
@@ -219,28 +223,37 @@ class DeltaDevice:
         (``include_hand=False``, the default) the hand body's mass on the handle is taken out:
         what is left is the device's own inertia, a lower bound of what a damper meets whatever
         the grasp (a sampled damper ``α <= 2m/Ts`` sized on it stays stable). Computed on a
-        scratch ``MjData`` (about 30 µs): call it at the operator rate, not in the tick.
+        scratch ``MjData`` by ``mj_fwdPosition`` (the mass matrix and the constraint Jacobian are
+        all it needs; no velocity stage or constraint solver), about 40 µs (most of it numpy's
+        per-call overhead; the index arrays are built on the first call): call it at the
+        operator rate, not in the tick.
         """
         m, d = self.model, self.data
         if self._scratch is None:
             self._scratch = mujoco.MjData(m)
+            nv = m.nv
+            act = list(self.dadr_base)
+            self._ri_act = np.array(act)
+            self._ri_passive = np.array([i for i in range(nv) if i not in act])
+            self._ri_slides = np.array(self.dadr_slide)
         sd = self._scratch
         sd.qpos[:] = d.qpos
         sd.qvel[:] = 0.0
-        mujoco.mj_forward(m, sd)
+        mujoco.mj_fwdPosition(m, sd)  # qM and efc_J: what follows needs no more
         nv = m.nv
         full = np.zeros((nv, nv))
         mujoco.mj_fullM(m, sd, full)
-        rows = sd.efc_type[: sd.nefc] == mujoco.mjtConstraint.mjCNSTR_EQUALITY
-        jc = sd.efc_J[: sd.nefc * nv].reshape(sd.nefc, nv)[rows]
-        act = list(self.dadr_base)
-        passive = [i for i in range(nv) if i not in act]
+        nefc = sd.nefc
+        rows = sd.efc_type[:nefc] == _CNSTR_EQUALITY
+        jc = sd.efc_J[: nefc * nv].reshape(nefc, nv)[rows]
+        act = self._ri_act
+        passive = self._ri_passive
         g = np.zeros((nv, 3))
         g[act, [0, 1, 2]] = 1.0
         g[passive] = -np.linalg.solve(jc[:, passive], jc[:, act])
         out = g.T @ full @ g
         if not include_hand:
-            slides = g[list(self.dadr_slide)]
+            slides = g[self._ri_slides]
             out -= float(m.body_mass[self.body_hand]) * (slides.T @ slides)
         return 0.5 * (out + out.T)
 

@@ -139,6 +139,8 @@ P_PULL = 4  # 1.0: the pull direction below is set; 0.0: g = f_ref
 P_G = 5  # 3: pull direction g (port coordinates)
 P_MINV = 8  # 6: M⁻¹'s upper triangle [00, 01, 02, 11, 12, 22] (1/kg·m² or 1/kg)
 PARAMS_SIZE = 14
+#: Number of geometry slots (``params[P_PULL:]``), a row of :func:`pc_run_geometry`'s ``geom``.
+GEOMETRY_SIZE = PARAMS_SIZE - P_PULL
 STATE_SIZE = 4
 OUT_SIZE = 7
 #: Status codes of :func:`pc_step` and :func:`pc_dissipate`.
@@ -987,20 +989,8 @@ def pc_step(pc_id, params, state, f_ref, v, f_max, dx, f_held, out):
 
 
 @_njit
-def pc_run(pc_id, params, state, f_ref, v, f_max, outs):
-    """``pc_step`` over a recorded sequence as Python's ``step(f_ref, v, f_max)`` (``dx = Ts·v``,
-    ``f_held`` the last command), all in compiled code: what a benchmark or a replay needs.
-
-    Args:
-        pc_id, params, state: As :func:`pc_step` (``params[3]`` is taken as 1); ``state`` is
-            updated in place.
-        f_ref, v, f_max: float64[n, 3], one row per tick.
-        outs: float64[n, 7], receives each tick's ``out``.
-
-    Returns:
-        -1 when every tick ran, else the index of the first tick with bad input (the ticks
-        before it ran).
-    """
+def _replay(pc_id, params, state, f_ref, v, f_max, geom, outs):
+    """``pc_run``'s loop; ``geom`` (n, 10) gives each tick's geometry slots, or has no rows."""
     ts = params[0]
     power = params[1] != 0.0
     cap = params[2]
@@ -1016,9 +1006,23 @@ def pc_run(pc_id, params, state, f_ref, v, f_max, outs):
         params[12],
         params[13],
     )
+    per_tick = geom.shape[0] > 0
     st = (state[0], state[1], state[2], state[3])
     first_bad = -1
     for k in range(f_ref.shape[0]):
+        if per_tick:
+            geo = (
+                geom[k, 0],
+                geom[k, 1],
+                geom[k, 2],
+                geom[k, 3],
+                geom[k, 4],
+                geom[k, 5],
+                geom[k, 6],
+                geom[k, 7],
+                geom[k, 8],
+                geom[k, 9],
+            )
         status, st, o = _step_core(
             pc_id,
             ts,
@@ -1050,6 +1054,40 @@ def pc_run(pc_id, params, state, f_ref, v, f_max, outs):
     state[2] = st[2]
     state[3] = st[3]
     return first_bad
+
+
+@_njit
+def pc_run(pc_id, params, state, f_ref, v, f_max, outs):
+    """``pc_step`` over a recorded sequence as Python's ``step(f_ref, v, f_max)`` (``dx = Ts·v``,
+    ``f_held`` the last command), all in compiled code: what a benchmark or a replay needs.
+
+    Args:
+        pc_id, params, state: As :func:`pc_step` (``params[3]`` is taken as 1); ``state`` is
+            updated in place. The geometry slots of ``params`` hold for every tick.
+        f_ref, v, f_max: float64[n, 3], one row per tick.
+        outs: float64[n, 7], receives each tick's ``out``.
+
+    Returns:
+        -1 when every tick ran, else the index of the first tick with bad input (the ticks
+        before it ran).
+    """
+    return _replay(pc_id, params, state, f_ref, v, f_max, np.empty((0, GEOMETRY_SIZE)), outs)
+
+
+@_njit
+def pc_run_geometry(pc_id, params, state, f_ref, v, f_max, geom, outs):
+    """:func:`pc_run` with each tick's geometry, as Python's ``set_geometry`` then ``step``.
+
+    Args:
+        pc_id, params, state, f_ref, v, f_max, outs: As :func:`pc_run`.
+        geom: float64[n, :data:`GEOMETRY_SIZE`], row ``k`` the geometry slots
+            (``params[P_PULL:]``: pull flag, ``g`` (3), ``M⁻¹``'s upper triangle (6)) of tick
+            ``k``; :func:`geometry_into` on a PC after ``set_geometry`` gives them.
+
+    Returns:
+        As :func:`pc_run`.
+    """
+    return _replay(pc_id, params, state, f_ref, v, f_max, geom, outs)
 
 
 # ====================================================================== Python side
