@@ -51,15 +51,9 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
 )
 
 #: Import edges that close a known cycle, ``(importer, imported)``, each with the fix that
-#: removes it; nothing may be added here. The loop package (issue 10's first part) has its
-#: tick and kernel import ``RunStats`` (and, for type hints, ``HapticLoop``) back from
-#: ``loop.core``, which imports them: moving ``RunStats`` to its own module ends both.
-KNOWN_CYCLE_EDGES: frozenset[tuple[str, str]] = frozenset(
-    {
-        ("haptic_gym.loop.tick", "haptic_gym.loop.core"),
-        ("haptic_gym.loop.kernel", "haptic_gym.loop.core"),
-    }
-)
+#: removes it; nothing may be added here. (Empty: the loop package's ring ended when
+#: ``RunStats`` moved to ``loop/stats.py``.)
+KNOWN_CYCLE_EDGES: frozenset[tuple[str, str]] = frozenset()
 
 
 @dataclass(frozen=True)

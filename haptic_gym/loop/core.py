@@ -14,7 +14,6 @@ while >= 0).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -23,6 +22,7 @@ from haptic_gym.device.actuators import Actuators
 from haptic_gym.device.kinematics import fk_jac
 from haptic_gym.device.model import INTEGRATORS, DeltaDevice
 from haptic_gym.device.options import DeviceOptions, device_options
+from haptic_gym.loop.stats import RunStats
 from haptic_gym.loop.trace import TRACE_FIELDS, TraceBuffer
 from haptic_gym.world.hand import HandImpedance
 from haptic_gym.world.wall import Wall
@@ -50,31 +50,6 @@ PORTS = ("joint", "cartesian")
 #: Which tick :meth:`HapticLoop.run` uses: ``auto`` (compiled when numba is installed and the
 #: PC has a kernel, else Python), ``python`` or ``compiled`` (an error when it cannot).
 TICKS = ("auto", "python", "compiled")
-
-
-@dataclass(frozen=True)
-class RunStats:
-    """What one :meth:`HapticLoop.run` call did.
-
-    Attributes:
-        ticks: Ticks run (fewer than asked only on divergence).
-        contact_ticks: Ticks with the handle below the wall surface.
-        violation_ticks: Ticks with any commanded torque beyond its limit (``|τ_cmd| > τ_max``).
-        excess: Σ over ticks and joints of ``excess/τ_max · Ts`` (s).
-        inversion_ticks: Contact ticks where the commanded force pulls into the wall.
-        dissipated: Energy the PC predicts it dissipated (J).
-        scaled_ticks: Ticks whose reference was scaled into the actuator box.
-        max_penetration: Deepest penetration (m); ``-inf`` without contact.
-    """
-
-    ticks: int
-    contact_ticks: int
-    violation_ticks: int
-    excess: float
-    inversion_ticks: int
-    dissipated: float
-    scaled_ticks: int
-    max_penetration: float
 
 
 class HapticLoop:

@@ -739,7 +739,7 @@ class CompiledTick:
         Returns:
             ``(RunStats, divergence reason or "")``.
         """
-        from haptic_gym.loop.core import RunStats
+        from haptic_gym.loop.stats import RunStats
 
         loop = self.loop
         pc_id, pc_params, pc_state = spec

@@ -44,16 +44,14 @@ behind a single branch (free when off).
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import Any
 
 import mujoco
 import numpy as np
 
 from haptic_gym.device.kinematics import fk_jac, inv3
+from haptic_gym.loop.stats import RunStats
 from haptic_gym.loop.trace import EXCESS_TOL, PULL_TOL
-
-if TYPE_CHECKING:
-    from haptic_gym.loop.core import HapticLoop, RunStats
 
 __all__ = ["lsq_coefficients", "port_inertia", "run_python"]
 
@@ -65,7 +63,7 @@ def lsq_coefficients(window: int, ts: float) -> list[float]:
     return [(0.5 * (nw - 1) - i) * 12.0 / (nw * (nw * nw - 1)) / ts for i in range(nw)]
 
 
-def port_inertia(loop: HapticLoop) -> np.ndarray:
+def port_inertia(loop: Any) -> np.ndarray:
     """The device's own inertia in the loop's port coordinates at the encoders' configuration.
 
     Joint port: :meth:`~haptic_gym.device.model.DeltaDevice.reduced_inertia` (kg·m²);
@@ -81,15 +79,13 @@ def port_inertia(loop: HapticLoop) -> np.ndarray:
     return jinv.T @ m @ jinv
 
 
-def run_python(loop: HapticLoop, n: int) -> tuple[RunStats, str]:
+def run_python(loop: Any, n: int) -> tuple[RunStats, str]:
     """Run ``n`` ticks of ``loop`` in Python (stops early on divergence).
 
     Returns:
-        The run's :class:`~haptic_gym.loop.core.RunStats` and the divergence reason (``""``
+        The run's :class:`~haptic_gym.loop.stats.RunStats` and the divergence reason (``""``
         when none).
     """
-    from haptic_gym.loop.core import RunStats
-
     dev = loop.device
     model, data = dev.model, dev.data
     step = mujoco.mj_step
