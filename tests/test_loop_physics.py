@@ -186,3 +186,18 @@ def test_geometry_pc_never_pulls_in_the_walls_frame(port: str) -> None:
     box, _ = out["prioritized-box"]
     if port == "joint":
         assert ((box["f_cmd_cart"][:, 2] < -1e-9) & box["contact"]).sum() > 0
+
+
+def test_without_numba_the_python_tick_runs_and_says_so_once(monkeypatch) -> None:
+    from haptic_gym.loop import core, kernel
+
+    monkeypatch.setattr(kernel, "AVAILABLE", False)
+    monkeypatch.setattr(core, "_SAID", False)
+    loop = HapticLoop(make_controller("prioritized-box"), wall=Wall(height=WALL, active=True))
+    assert loop.tick_kind == "python"
+    with pytest.warns(RuntimeWarning, match=r"haptic-gym\[fast\]") as rec:
+        loop.run(20)
+        loop.run(20)
+    assert len(rec) == 1
+    with pytest.raises(ValueError, match="numba"):
+        HapticLoop(make_controller("none"), tick="compiled")

@@ -69,6 +69,21 @@ def _clean_metrics(m: Any) -> dict[str, float | None]:
     return out
 
 
+def episode_physics(sensing: str = "ideal") -> dict[str, Any]:
+    """The physics a suite episode runs with: the env's defaults (the integrator and substeps
+    the convergence study chose, the joint port, the displacement observer) and the suite's
+    sensing preset."""
+    from haptic_gym.loop import DEFAULT_INTEGRATOR, DEFAULT_SUBSTEPS
+
+    return {
+        "integrator": DEFAULT_INTEGRATOR,
+        "substeps": DEFAULT_SUBSTEPS,
+        "sensing": sensing,
+        "port": "joint",
+        "observer": "displacement",
+    }
+
+
 def run_one(episode: Mapping[str, Any], episode_fn: str | EpisodeFn | None = None) -> dict:
     """Run one episode and return its record; never raises for a failing episode.
 
@@ -109,7 +124,7 @@ def run_one(episode: Mapping[str, Any], episode_fn: str | EpisodeFn | None = Non
         "error": error,
         "traceback": tb,
         "versions": package_versions(episode_fn),
-        "environment": environment(),
+        "environment": environment(physics=episode_physics(ep.sensing)),
         "wall_time_s": time.perf_counter() - t0,
         "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
     }

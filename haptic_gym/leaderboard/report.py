@@ -66,6 +66,12 @@ def header_line(scores: Scores) -> str:
         f"{n_seeds} seed{'s' * (n_seeds != 1)}; mean over cells [95 % bootstrap CI across "
         "seeds]."
     )
+    phys = (scores.environment or {}).get("physics") or {}
+    if phys:
+        head += (
+            f" Physics: {phys.get('integrator', '?')}×{phys.get('substeps', '?')} per 0.2 ms "
+            f"tick, sensing `{phys.get('sensing', suite.get('sensing', 'ideal'))}`."
+        )
     if scores.environment:
         return f"{head} {summary_line(scores.environment)}"
     v = scores.versions

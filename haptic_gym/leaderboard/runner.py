@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from haptic_gym.leaderboard.episode import EpisodeFn, resolve_episode_fn
+from haptic_gym.leaderboard.episode import EpisodeFn, episode_physics, resolve_episode_fn
 from haptic_gym.leaderboard.plan import episode_cost, prepare_suite, resolve_controllers
 from haptic_gym.leaderboard.pool import iter_local
 from haptic_gym.leaderboard.store import RESULTS_FILE, ResultsStore, record_key
@@ -213,7 +213,7 @@ def run_leaderboard(
         repaired=store.repaired,
         wall_time_s=time.perf_counter() - t0,
         versions=versions,
-        environment=environment(),
+        environment=environment(physics=episode_physics(s.sensing)),
         backend=backend,
         jobs=jobs,
     )

@@ -213,6 +213,7 @@ class Suite:
             "suite": self.name,
             "version": self.version,
             "description": self.description,
+            "sensing": self.sensing,
             "entries": [
                 {
                     "scenario": e.scenario,

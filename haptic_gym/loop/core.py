@@ -14,6 +14,7 @@ while >= 0).
 from __future__ import annotations
 
 import math
+import warnings
 
 import mujoco
 import numpy as np
@@ -50,6 +51,22 @@ PORTS = ("joint", "cartesian")
 #: Which tick :meth:`HapticLoop.run` uses: ``auto`` (compiled when numba is installed and the
 #: PC has a kernel, else Python), ``python`` or ``compiled`` (an error when it cannot).
 TICKS = ("auto", "python", "compiled")
+
+
+_SAID = False
+
+
+def _say_python_tick_once() -> None:
+    """One line, once per process: without numba the loop runs its (slower) Python tick."""
+    global _SAID
+    if not _SAID:
+        _SAID = True
+        warnings.warn(
+            "numba is not installed: the haptic loop runs its Python tick (the same numbers, "
+            "slower); pip install 'haptic-gym[fast]' for the compiled one",
+            RuntimeWarning,
+            stacklevel=3,
+        )
 
 
 class HapticLoop:
@@ -314,6 +331,8 @@ class HapticLoop:
             from haptic_gym.loop import kernel
 
             spec = kernel.kernel_spec(self.pc) if kernel.AVAILABLE else None
+            if not kernel.AVAILABLE:
+                _say_python_tick_once()
             if spec is None and self.tick_mode == "compiled":
                 self.tick_kind  # noqa: B018 - raises the error that names the PC
         if spec is not None:
