@@ -202,6 +202,32 @@ def stability(trace: Mapping, settle: float = 0.2) -> dict[str, float]:
     }
 
 
+#: A commanded-torque change between two ticks above this share of the joint's limit is a
+#: chatter tick (the PC switching across half its range within 0.2 ms).
+CHATTER_JUMP = 0.5
+
+
+def chatter(trace: Mapping) -> dict[str, float]:
+    """Torque chatter in contact: how often and how hard the commanded torque jumps.
+
+    Per contact tick ``k >= 1``: ``jump_k = max_j |τ_cmd,j(k) - τ_cmd,j(k-1)| / τ_max,j``.
+
+    Returns:
+        ``chatter_share`` (share of contact ticks with ``jump > CHATTER_JUMP``, 1) and
+        ``torque_jump_mean`` (mean ``jump`` over contact ticks, in limits per tick).
+    """
+    tau = np.asarray(trace["tau_cmd"], dtype=float)
+    lim = np.asarray(trace["tau_max"], dtype=float)
+    c = np.asarray(trace["contact"], dtype=bool)
+    if len(tau) < 2 or not c[1:].any():
+        return {"chatter_share": 0.0, "torque_jump_mean": 0.0}
+    jump = (np.abs(np.diff(tau, axis=0)) / lim[1:]).max(axis=1)[c[1:]]
+    return {
+        "chatter_share": float(np.mean(jump > CHATTER_JUMP)),
+        "torque_jump_mean": float(jump.mean()),
+    }
+
+
 def summarize(trace: Mapping) -> dict[str, float]:
     """All metrics of one trace, as one flat dict of floats."""
     out: dict[str, float] = {}
@@ -212,6 +238,7 @@ def summarize(trace: Mapping) -> dict[str, float]:
         transparency,
         dissipation,
         stability,
+        chatter,
     ):
         out.update(fn(trace))
     return out

@@ -108,6 +108,19 @@ def test_stability():
     assert m["oscillation"] == pytest.approx(np.std([10.0, -2.0, 12.0]))
 
 
+def test_chatter():
+    """Contact on ticks 1-3; the commanded torque jumps by 1.0, 1.5 and 1.9 of a limit (ticks
+    0→1 joint 1; 1→2 joints 1 and 3; 2→3 joint 3: 0.95 of its 0.5 N·m): all over a half."""
+    m = metrics.chatter(trace4())
+    assert m["chatter_share"] == 1.0
+    assert m["torque_jump_mean"] == pytest.approx((1.0 + 1.5 + 1.9) / 3)
+    tr = trace4()
+    tr["tau_cmd"] = np.tile([0.1, 0.2, 0.3], (4, 1))  # constant torque: no chatter
+    assert metrics.chatter(tr) == {"chatter_share": 0.0, "torque_jump_mean": 0.0}
+    tr["tau_cmd"][3] = [0.1, 0.2, 0.3 + 0.24]  # 0.48 of the 0.5 N·m limit: below a half
+    assert metrics.chatter(tr)["chatter_share"] == 0.0
+
+
 def test_summarize_is_flat_floats_and_no_contact_is_defined():
     s = metrics.summarize(trace4())
     assert all(isinstance(v, float) for v in s.values())
