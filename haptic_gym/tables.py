@@ -16,6 +16,7 @@ name                       source
 ``leaderboard-ideal``      ``haptic-gym leaderboard --sensing ideal --out DIR`` (its table)
 ``leaderboard-realistic``  the same with ``--sensing realistic``
 ``ranking-sensing``        both leaderboards' rankings side by side
+``chatter``                both leaderboards' chatter share per cell, actuator-aware PCs
 ``paper-claims``           the paper's claims, run when the table is made (seed 0)
 ``bench-env``              ``haptic-gym bench env`` (run when the table is made)
 =========================  ====================================================================
@@ -239,6 +240,43 @@ def _paper_claims(run: bool) -> str | None:
     return "\n".join(out)
 
 
+#: The PCs that bound their command by the actuators (issue 13 compares chatter among them).
+ACTUATOR_AWARE = (
+    "prioritized-active-set",
+    "prioritized-box-sampled",
+    "prioritized-box",
+    "prioritized",
+    "norm-limited",
+    "qp",
+)
+
+
+def _chatter(run: bool) -> str | None:
+    """Chatter share per suite cell of the actuator-aware PCs, both sensing presets."""
+    boards = {s: _leaderboard_json(s, False) for s in ("ideal", "realistic")}
+    if any(b is None for b in boards.values()):
+        return None
+    out = [
+        "| sensing | cell | " + " | ".join(f"`{c}`" for c in ACTUATOR_AWARE) + " |",
+        "|---|---|" + "---:|" * len(ACTUATOR_AWARE),
+    ]
+    lowest = dict.fromkeys(boards, 0)
+    n_cells = dict.fromkeys(boards, 0)
+    for sensing, b in boards.items():
+        cells = b["cells"]
+        if any("chatter_share" not in next(iter(cells[c].values())) for c in ACTUATOR_AWARE):
+            return None  # a board from before the chatter metric
+        for cell in cells[ACTUATOR_AWARE[0]]:
+            vals = [cells[c][cell]["chatter_share"]["mean"] for c in ACTUATOR_AWARE]
+            best = min(vals)
+            n_cells[sensing] += 1
+            lowest[sensing] += vals[0] <= best + 1e-12
+            marks = [f"**{v:.1%}**" if v <= best + 1e-12 else f"{v:.1%}" for v in vals]
+            out.append(f"| {sensing} | `{cell}` | " + " | ".join(marks) + " |")
+    tally = "; ".join(f"{s}: lowest in {lowest[s]} of {n_cells[s]} cells" for s in boards)
+    return "\n".join([*out, "", f"`prioritized-active-set` {tally} (bold: the lowest of the row)."])
+
+
 def _bench_env(run: bool) -> str | None:
     if not run:
         return None
@@ -254,6 +292,7 @@ TABLES: dict[str, Callable[[bool], str | None]] = {
     "leaderboard-ideal": _leaderboard("ideal"),
     "leaderboard-realistic": _leaderboard("realistic"),
     "ranking-sensing": _ranking_sensing,
+    "chatter": _chatter,
     "paper-claims": _paper_claims,
     "bench-env": _bench_env,
 }
