@@ -161,3 +161,22 @@ def test_presets_run_the_active_wall_stably(preset: str) -> None:
     assert np.all(np.abs(tr["tau_applied"]) <= tr["tau_max"] * (1 + 1e-12))
     assert tr["contact"][2500:].mean() > 0.5  # pressed on the wall
     assert tr["energy_true"].min() > -0.05  # the PC keeps the active wall in check (J)
+
+
+def test_damper_inertia_takes_the_loops_known_delay_into_account() -> None:
+    """Hulin's delayed sampled damper: the stable damping shrinks from 2m/Ts to 2m/(Ts+2Td); the
+    loop hands geometry PCs m·Ts/(Ts+2Td) with Td its computation delay, the velocity filter's
+    group delay and the amplifier's lag (0.2 + 0.318 + 0.080 ms for ``realistic``)."""
+    from haptic_gym.loop.tick import damper_inertia, loop_delay, port_inertia
+
+    ideal = HapticLoop(make_controller("none"))
+    assert loop_delay(ideal) == 0.0
+    np.testing.assert_allclose(damper_inertia(ideal), port_inertia(ideal), rtol=1e-15)
+    real = HapticLoop(make_controller("none"), sensing="realistic")
+    td = 2e-4 + 1 / (2 * math.pi * 500.0) + 1 / (2 * math.pi * 2000.0)
+    assert loop_delay(real) == pytest.approx(td, rel=1e-12)
+    np.testing.assert_allclose(
+        damper_inertia(real), port_inertia(real) * TS / (TS + 2 * td), rtol=1e-12
+    )
+    lsq = HapticLoop(make_controller("none"), sensing={"velocity": "lsq", "velocity_window": 9})
+    assert loop_delay(lsq) == pytest.approx(4 * TS)

@@ -20,7 +20,7 @@ Layouts (float64 unless noted; indices are the module constants below):
   dissipation, peak penetration, divergence code), written by the kernel.
 * ``pc_params``, ``pc_state``: the PC's kernel arrays (:func:`kernel_spec`). For a PC with
   ``uses_geometry`` (``cfg[C_GEO]``), :meth:`CompiledTick.run` first hands the Python PC the
-  device's own inertia (:func:`haptic_gym.loop.tick.port_inertia`, once per run, as the Python
+  device's damper inertia (:func:`haptic_gym.loop.tick.damper_inertia`, once per run, as the Python
   tick does) and copies the ``M⁻¹`` it derives into ``pc_params``; the kernel then writes the
   pull slots every tick: ``g = J⁻¹ f_wall = f_z·(a02/b0, a12/b1, a22/b2)`` in the joint port
   while the wall pushes, else ``g = f_ref`` (``pull = 0``), and the PC object is left holding
@@ -442,12 +442,13 @@ def _tick_loop(
         zp = z
         # 7. passivity controller
         if geo:
-            if fz != 0.0 and not cart:
-                # g = J⁻¹ f_wall, as the Python tick's set_geometry(g)
+            if contact and not cart:
+                # g = J⁻¹ f_wall (the wall's normal while it renders nothing), as run_python
+                gz = fz if fz != 0.0 else 1.0
                 pc_params[_P_PULL] = 1.0
-                pc_params[_P_G] = a02 / b0 * fz
-                pc_params[_P_G + 1] = a12 / b1 * fz
-                pc_params[_P_G + 2] = a22 / b2 * fz
+                pc_params[_P_G] = a02 / b0 * gz
+                pc_params[_P_G + 1] = a12 / b1 * gz
+                pc_params[_P_G + 2] = a22 / b2 * gz
             else:
                 pc_params[_P_PULL] = 0.0  # set_geometry(None): g = f_ref
         if _pc_step(pc_id, pc_params, pc_state, fref, vv, fmax, dxa, fheld, pc_out) != 0:
@@ -747,9 +748,9 @@ class CompiledTick:
         pc = loop.pc
         geo = bool(getattr(pc, "uses_geometry", False))
         if geo:  # as run_python: the device's own inertia once per run, then g every tick
-            from haptic_gym.loop.tick import port_inertia
+            from haptic_gym.loop.tick import damper_inertia
 
-            pc.set_geometry(None, port_inertia(loop))
+            pc.set_geometry(None, damper_inertia(loop))
             if not _pck.geometry_into(pc, pc_params):  # pragma: no cover - a 3x3 inertia
                 raise RuntimeError("the port inertia is not 3x3")
         st[S_P : S_P + 3] = loop._q_true

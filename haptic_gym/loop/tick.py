@@ -53,7 +53,7 @@ from haptic_gym.device.kinematics import fk_jac, inv3
 from haptic_gym.loop.stats import RunStats
 from haptic_gym.loop.trace import EXCESS_TOL, PULL_TOL
 
-__all__ = ["lsq_coefficients", "port_inertia", "run_python"]
+__all__ = ["damper_inertia", "loop_delay", "lsq_coefficients", "port_inertia", "run_python"]
 
 
 def lsq_coefficients(window: int, ts: float) -> list[float]:
@@ -77,6 +77,38 @@ def port_inertia(loop: Any) -> np.ndarray:
     a = np.array(r[3:12]).reshape(3, 3)
     jinv = a / np.array(r[12:15])[:, None]  # J⁻¹ = diag(1/b) A
     return jinv.T @ m @ jinv
+
+
+def loop_delay(loop: Any) -> float:
+    """The loop's known delay between a motion and the torque that answers it (s).
+
+    The computation delay (``delay_ticks``), the velocity estimator's group delay at low
+    frequency (a first-order low-pass ``1/(2π f_c)``; the least-squares window
+    ``(N-1)/2`` samples) and the amplifier's lag ``1/(2π f_bw)``: 0 for the ``ideal`` preset,
+    0.60 ms for ``realistic``.
+    """
+    o, ts = loop.options, loop.ts
+    td = o.delay_ticks * ts
+    if o.velocity == "lowpass":
+        td += 1.0 / (2.0 * math.pi * o.velocity_cutoff)
+    elif o.velocity == "lsq":
+        td += 0.5 * (o.velocity_window - 1) * ts
+    if o.amplifier_bandwidth is not None:
+        td += 1.0 / (2.0 * math.pi * o.amplifier_bandwidth)
+    return td
+
+
+def damper_inertia(loop: Any) -> np.ndarray:
+    """The inertia a geometry PC sizes its sampled-damper bound on (port units).
+
+    A damper ``α`` held over ``Ts`` on an inertia ``m`` is stable for ``α < 2m/Ts``; with a
+    delay ``T_d`` between the motion and the force the bound shrinks to ``2m/(Ts + 2T_d)``
+    (Hulin et al., IEEE TCST 2014, the bound issue 12 checks). The PCs take ``2m/Ts``, so the
+    loop hands them ``m·Ts/(Ts + 2T_d)``: the device's own inertia (:func:`port_inertia`)
+    scaled by the loop's known delay (:func:`loop_delay`); unscaled for ideal sensing.
+    """
+    ts = loop.ts
+    return port_inertia(loop) * (ts / (ts + 2.0 * loop_delay(loop)))
 
 
 def run_python(loop: Any, n: int) -> tuple[RunStats, str]:
@@ -141,7 +173,7 @@ def run_python(loop: Any, n: int) -> tuple[RunStats, str]:
         set_geo = loop.pc.set_geometry
         gvec = np.zeros(3)
         mg = memoryview(gvec)
-        set_geo(None, port_inertia(loop))
+        set_geo(None, damper_inertia(loop))
     fref, vv, fmax, dxa, fheld = (np.zeros(3) for _ in range(5))
     mf, mv, mm, md, mh = (memoryview(a) for a in (fref, vv, fmax, dxa, fheld))
     if not cart:
@@ -314,11 +346,13 @@ def run_python(loop: Any, n: int) -> tuple[RunStats, str]:
         zp = z
         # 7. passivity controller
         if geo:
-            if fz != 0.0 and not cart:
+            if contact and not cart:
                 # g = J⁻¹ f_wall: g·τ is the Cartesian force's component along the wall force
-                mg[0] = a02 / b0 * fz
-                mg[1] = a12 / b1 * fz
-                mg[2] = a22 / b2 * fz
+                # (along the wall's normal while the wall renders nothing)
+                gz = fz if fz != 0.0 else 1.0
+                mg[0] = a02 / b0 * gz
+                mg[1] = a12 / b1 * gz
+                mg[2] = a22 / b2 * gz
                 set_geo(gvec)
             else:
                 set_geo(None)  # Cartesian port: g = f_ref, the wall force itself
