@@ -11,7 +11,13 @@ import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
 
 import haptic_gym  # noqa: F401  (registers HapticWall-v0)
-from haptic_gym.envs.haptic_wall import COST_TERMS, MODE_TERMS, REWARD_TERMS, HapticWallEnv
+from haptic_gym.envs.haptic_wall import (
+    COST_TERMS,
+    DEFAULT_CONTROLLER,
+    MODE_TERMS,
+    REWARD_TERMS,
+    HapticWallEnv,
+)
 from haptic_gym.loop import TRACE_FIELDS
 from haptic_gym.wrappers import PassivityWrapper, TraceRecorder
 
@@ -235,7 +241,7 @@ def test_trace_recorder_and_trace_off_by_default() -> None:
         rec.step(np.zeros(3, np.float32))
     tr = rec.trace
     assert tr["t"].shape == (200,) and tr["tau_cmd"].shape == (200, 3)
-    assert tr["ts"] == 2e-4 and tr["port"] == "joint" and tr["controller"] == "prioritized-box"
+    assert tr["ts"] == 2e-4 and tr["port"] == "joint" and tr["controller"] == DEFAULT_CONTROLLER
     rec.reset(seed=1)
     assert rec.last_trace["t"].shape == (200,) and rec.trace["t"].shape == (0,)
 

@@ -54,8 +54,9 @@ __all__ = [
     "make_pc",
 ]
 
-#: Default stabilizer (the paper's method with per-joint box limits).
-DEFAULT_CONTROLLER = "prioritized-box"
+#: Default stabilizer: our prioritized-active-set (first on the leaderboard under both sensing
+#: presets: no limit violation, no pull in the wall's frame; README, "The leaderboard").
+DEFAULT_CONTROLLER = "prioritized-active-set"
 #: Names of every reward term, in the order they are summed (``info["reward_<name>"]``; a term
 #: that is not part of the chosen mode is reported as 0.0).
 REWARD_TERMS = (

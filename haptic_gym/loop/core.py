@@ -160,6 +160,7 @@ class HapticLoop:
         dev.set_wall_height(self.wall.height)
         dev.set_hand(self.hand)
         self._compiled = None
+        self._damper_inertia = None
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
@@ -212,6 +213,7 @@ class HapticLoop:
         self._pending = [[0.0, 0.0, 0.0] for _ in range(o.delay_ticks)]
         self._pending_i = 0
         self._tau_amp = (0.0, 0.0, 0.0)  # amplifier output at the end of the last tick (N·m)
+        self._damper_inertia = None  # (encoder angles, inertia) of loop.tick.damper_inertia
         r = fk_jac(qe[0], qe[1], qe[2], dev.kin.consts)
         self._x_prev = (r[0], r[1], r[2])
         self._f_held_cart = (0.0, 0.0, 0.0)

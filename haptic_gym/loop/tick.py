@@ -98,6 +98,13 @@ def loop_delay(loop: Any) -> float:
     return td
 
 
+#: The damper inertia is recomputed when an encoder angle has moved this far (rad) since the
+#: last computation: the device's inertia changes by about 0.3 % over 0.01 rad (3.0-3.5e-3
+#: kg·m² at home to 3.3-3.8e-3 at the workspace's edge, ~0.3 rad away), and a MuJoCo mass
+#: matrix per operator step would cost a fifth of the compiled tick.
+INERTIA_STEP = 0.01
+
+
 def damper_inertia(loop: Any) -> np.ndarray:
     """The inertia a geometry PC sizes its sampled-damper bound on (port units).
 
@@ -105,10 +112,21 @@ def damper_inertia(loop: Any) -> np.ndarray:
     delay ``T_d`` between the motion and the force the bound shrinks to ``2m/(Ts + 2T_d)``
     (Hulin et al., IEEE TCST 2014, the bound issue 12 checks). The PCs take ``2m/Ts``, so the
     loop hands them ``m·Ts/(Ts + 2T_d)``: the device's own inertia (:func:`port_inertia`)
-    scaled by the loop's known delay (:func:`loop_delay`); unscaled for ideal sensing.
+    scaled by the loop's known delay (:func:`loop_delay`); unscaled for ideal sensing. Kept
+    until an encoder angle moves by :data:`INERTIA_STEP` (the state decides, so both ticks
+    agree).
     """
     ts = loop.ts
-    return port_inertia(loop) * (ts / (ts + 2.0 * loop_delay(loop)))
+    q = loop.encoder_angles
+    cached = loop._damper_inertia
+    if (
+        cached is not None
+        and max(abs(a - b) for a, b in zip(q, cached[0], strict=True)) < INERTIA_STEP
+    ):
+        return cached[1]
+    m = port_inertia(loop) * (ts / (ts + 2.0 * loop_delay(loop)))
+    loop._damper_inertia = (q, m)
+    return m
 
 
 def run_python(loop: Any, n: int) -> tuple[RunStats, str]:
