@@ -108,6 +108,20 @@ def _episode(job: tuple[str, str, str, int, float, str, int, Any]) -> tuple[tupl
     return job, m
 
 
+def _job(pc: str, cell: Mapping[str, Any], seed: int, s: PhysicsSetting, sensing: str) -> tuple:
+    """One episode of the study, as the tuple :func:`_episode` runs (and results are keyed by)."""
+    return (
+        pc,
+        cell["scenario"],
+        cell["device"],
+        int(seed),
+        float(cell["duration_s"]),
+        s.integrator,
+        s.substeps,
+        sensing,
+    )
+
+
 def _init_worker() -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -143,18 +157,7 @@ def run_study(
         for pc in controllers:
             for s in all_settings:
                 for seed in c["seeds"]:
-                    jobs.append(
-                        (
-                            pc,
-                            c["scenario"],
-                            c["device"],
-                            int(seed),
-                            float(c["duration_s"]),
-                            s.integrator,
-                            s.substeps,
-                            sensing,
-                        )
-                    )
+                    jobs.append(_job(pc, c, seed, s, sensing))
     results: dict[tuple, dict] = {}
     bar = None
     if progress:
@@ -187,21 +190,7 @@ def run_study(
                 "errors": [],
             }
             for s in all_settings:
-                eps = [
-                    results[
-                        (
-                            pc,
-                            c["scenario"],
-                            c["device"],
-                            int(seed),
-                            float(c["duration_s"]),
-                            s.integrator,
-                            s.substeps,
-                            sensing,
-                        )
-                    ]
-                    for seed in c["seeds"]
-                ]
+                eps = [results[_job(pc, c, seed, s, sensing)] for seed in c["seeds"]]
                 vals, ses = {}, {}
                 for metric in TOLERANCES:
                     xs = [
