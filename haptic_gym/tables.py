@@ -17,7 +17,16 @@ name                       source
 ``leaderboard-realistic``  the same with ``--sensing realistic``
 ``ranking-sensing``        both leaderboards' rankings side by side
 ``bench-env``              ``haptic-gym bench env`` (run when the table is made)
+``agents-violations``      the shipped agents' cards (``scores``: ``haptic-gym eval-operator
+                           NAME --controllers ... --write-card``), share of ticks over a limit
+``agents-impulse``         the same cards, violation impulse (N·m·s)
+``agents-energy``          the same cards, most negative true port energy (mJ)
+``agents-pulling``         the same cards, share of contact ticks pulling into the wall
 =========================  ====================================================================
+
+The agent tables read only the cards (no run): a row per shipped agent, a column per PC its
+card was scored against, the PC it was trained against in bold. ``--readme docs/agents.md``
+rewrites the same blocks there.
 
 ``haptic-gym tables`` (``./dev.sh tables``) runs what is missing, reusing stored results (the
 leaderboard resumes; a convergence study is rerun only with ``--rerun``), then rewrites the
@@ -141,6 +150,46 @@ def _bench_env(run: bool) -> str | None:
     return bench_env()
 
 
+#: The shipped agents' rows in this order (any other agent follows, sorted).
+AGENT_ORDER = (
+    "adversary-norm-limited",
+    "adversary-prioritized",
+    "stressor-prioritized",
+    "stressor-prioritized-box-sampled",
+    "stressor-prioritized-active-set",
+    "anisotropic-explorer",
+)
+
+
+def _agents(metric: str, fmt: Callable[[float], str]) -> Callable[[bool], str | None]:
+    """A cross-evaluation table of ``metric`` from the shipped agents' card scores."""
+
+    def make(run: bool) -> str | None:
+        from haptic_gym.operators.trained import list_agents, shipped_card
+
+        names = list_agents()
+        names = [n for n in AGENT_ORDER if n in names] + sorted(set(names) - set(AGENT_ORDER))
+        cards = [shipped_card(n) for n in names]
+        pcs: list[str] = []
+        for c in cards:
+            pcs += [pc for pc in c["scores"] if pc not in pcs]
+        out = [
+            "| operator (trained against) | " + " | ".join(f"`{pc}`" for pc in pcs) + " |",
+            "|---|" + "---:|" * len(pcs),
+        ]
+        for c in cards:
+            target = c["env"]["controller"]
+            cells = []
+            for pc in pcs:
+                s = c["scores"].get(pc)
+                v = "–" if s is None else fmt(s[metric])
+                cells.append(f"**{v}**" if pc == target else v)
+            out.append(f"| `{c['name']}` ({target}) | " + " | ".join(cells) + " |")
+        return "\n".join(out)
+
+    return make
+
+
 #: Table name -> function(run: bool) -> Markdown or None (source missing).
 TABLES: dict[str, Callable[[bool], str | None]] = {
     "convergence-ideal": _convergence("ideal"),
@@ -149,6 +198,10 @@ TABLES: dict[str, Callable[[bool], str | None]] = {
     "leaderboard-realistic": _leaderboard("realistic"),
     "ranking-sensing": _ranking_sensing,
     "bench-env": _bench_env,
+    "agents-violations": _agents("violation_share", lambda v: f"{v:.3f}"),
+    "agents-impulse": _agents("violation_impulse", lambda v: f"{v:.3g}"),
+    "agents-energy": _agents("energy_true_min", lambda v: f"{v * 1e3:.2f}"),
+    "agents-pulling": _agents("inversion_share", lambda v: f"{v:.3f}"),
 }
 
 

@@ -162,6 +162,13 @@ def _eval(args: argparse.Namespace) -> int:
         op = load_operator(name, trust=args.trust_checkpoint)
         for pc in pcs:
             out[pc] = evaluate_operator(op, pc, args.device or "equal", seeds, args.duration)
+    if args.write_card:
+        if not name.startswith(AGENT_PREFIX):
+            raise ConfigError(
+                f"--write-card needs a shipped agent, got {args.operator!r} (a scenario or file)"
+            )
+        path = write_card_scores(name[len(AGENT_PREFIX) :], out, pcs, seeds, args.duration)
+        print(f"scores written to {path}")
     if args.json:
         print(json.dumps({"operator": name, "seeds": seeds, "scores": out}, indent=2))
         return 0
@@ -172,6 +179,59 @@ def _eval(args: argparse.Namespace) -> int:
     for pc, m in out.items():
         print(f"| {pc} | " + " | ".join(f"{m[k]:.4g}" for k in keys) + " |")
     return 0
+
+
+def scores_protocol(name: str, controllers: list[str], seeds: list[int], duration: float) -> str:
+    """The sentence a card's ``scores_protocol`` holds: how its ``scores`` were made."""
+    return (
+        f"haptic_gym.scenarios.run_episode(pc, 'agent:{name}', seed, duration={duration:g}) on "
+        f"the active wall, device 'equal', mean over seeds {', '.join(map(str, seeds))} "
+        f"(haptic-gym eval-operator {name} --controllers {','.join(controllers)} --write-card)"
+    )
+
+
+def write_card_scores(
+    name: str,
+    scores: dict[str, dict[str, float]],
+    controllers: list[str],
+    seeds: list[int],
+    duration: float,
+) -> Path:
+    """Replace a shipped agent's card ``scores`` with ``scores`` (the whole matrix row).
+
+    The card also gets ``scores_protocol`` (:func:`scores_protocol`) and
+    ``scores_environment`` (:func:`haptic_gym.provenance.environment` with the physics of an
+    ``agent:<name>`` scenario's env), so a card says which physics its numbers hold for. The
+    weights and their SHA-256 are not touched.
+
+    Args:
+        name: Shipped agent name (``haptic_gym.agent_zoo``).
+        scores: ``{controller: mean scores}`` from :func:`_scenario_scores`.
+        controllers: The controllers, in the order of the scores.
+        seeds: Seeds of the episodes.
+        duration: Episode length (s).
+
+    Returns:
+        The card's path.
+    """
+    import gymnasium as gym
+
+    from haptic_gym.envs import ENV_ID
+    from haptic_gym.operators.trained import shipped_card, shipped_card_path
+    from haptic_gym.provenance import environment, loop_physics
+
+    card = shipped_card(name)
+    env = gym.make(ENV_ID, active_wall=True)
+    try:
+        physics = loop_physics(env.unwrapped.loop)
+    finally:
+        env.close()
+    card["scores"] = {pc: scores[pc] for pc in controllers}
+    card["scores_protocol"] = scores_protocol(name, controllers, seeds, duration)
+    card["scores_environment"] = environment(physics=physics)
+    path = shipped_card_path(name)
+    path.write_text(json.dumps(card, indent=2) + "\n", encoding="utf-8")
+    return path
 
 
 def add_train_parser(sub: argparse._SubParsersAction) -> None:
@@ -268,6 +328,12 @@ def add_train_parser(sub: argparse._SubParsersAction) -> None:
         "--seeds", type=arg_seeds, default="0,1,2", help="comma-separated seeds (integers >= 0)"
     )
     e.add_argument("--json", action="store_true")
+    e.add_argument(
+        "--write-card",
+        action="store_true",
+        help="a shipped agent: replace its card's scores with these (plus the protocol and "
+        "the physics they were made on)",
+    )
     e.add_argument(
         "--trust-checkpoint",
         action="store_true",

@@ -50,6 +50,8 @@ __all__ = [
     "load_agent",
     "load_operator",
     "scale_observation",
+    "shipped_card",
+    "shipped_card_path",
 ]
 
 #: ``format`` field of a model card written by :func:`export_agent`.
@@ -492,6 +494,12 @@ def list_agents() -> list[str]:
     except ModuleNotFoundError:  # pragma: no cover - the package is always installed with us
         return []
     return sorted(p.stem for p in zoo.glob("*.json") if _is_card(p))
+
+
+def shipped_card_path(name: str) -> Path:
+    """The path of a shipped agent's card (checked as :func:`shipped_card` checks it)."""
+    shipped_card(name)
+    return _zoo() / f"{name}.json"
 
 
 def shipped_card(name: str) -> dict[str, Any]:
