@@ -26,15 +26,19 @@ from haptic_gym.operators.trained import (
 from haptic_gym.operators.training import train_operator
 
 #: The shipped agents (the issue asks for adversaries against norm-limited and prioritized and an
-#: anisotropic explorer; the stressors are full-reward adversaries against prioritized and our
-#: prioritized-box-sampled).
+#: anisotropic explorer; the stressors are full-reward adversaries against prioritized, our
+#: prioritized-box-sampled and prioritized-active-set, issue 13).
 REQUIRED_AGENTS = (
     "adversary-norm-limited",
     "adversary-prioritized",
     "stressor-prioritized",
     "stressor-prioritized-box-sampled",
+    "stressor-prioritized-active-set",
     "anisotropic-explorer",
 )
+#: The agents suite-v1 runs (the suite is versioned and belongs to the leaderboard: the
+#: stressor against prioritized-active-set came after it and enters a later suite, if any).
+SUITE_V1_AGENTS = tuple(n for n in REQUIRED_AGENTS if n != "stressor-prioritized-active-set")
 
 #: A tiny PPO run: 2 envs x 256 steps per update, 0.4 s episodes (100 steps).
 TINY = dict(
@@ -206,7 +210,7 @@ def test_suite_v1_is_suite_v0_plus_the_agents() -> None:
     v0, v1 = load_suite("suite-v0"), load_suite("suite-v1")
     assert v1.version == 1 and v1.entries[: len(v0.entries)] == v0.entries
     extra = {e.scenario for e in v1.entries[len(v0.entries) :]}
-    assert {f"agent:{n}" for n in REQUIRED_AGENTS} <= extra
+    assert {f"agent:{n}" for n in SUITE_V1_AGENTS} <= extra
     assert dict(v1.scoring) == dict(v0.scoring)
 
 
@@ -238,3 +242,83 @@ def test_evaluate_operator_matches_run_episode_of_the_agent_scenario():
     b = run_episode("norm-limited", "agent:adversary-norm-limited", 1, duration=0.3)
     assert a["violation_share"] == round(b["violation_share"], 6)
     assert a["energy_true_min"] == round(b["energy_true_min"], 6)
+
+
+def _default_physics() -> dict:
+    import gymnasium as gym
+
+    from haptic_gym.envs import ENV_ID
+
+    env = gym.make(ENV_ID, active_wall=True)
+    try:
+        return dict(env.unwrapped.loop.physics)
+    finally:
+        env.close()
+
+
+def test_shipped_cards_were_scored_on_the_current_physics() -> None:
+    """Every card's scores say which physics they hold for, and it is today's default."""
+    physics = _default_physics()
+    for name in list_agents():
+        card = load_agent(name).card
+        made = card["scores_environment"]["physics"]
+        for key in ("integrator", "substeps", "timestep_s", "sensing"):
+            assert made[key] == physics[key], (name, key, made[key], physics[key])
+        assert "--write-card" in card["scores_protocol"], name
+        assert card["env"]["controller"] in card["scores"], name
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", REQUIRED_AGENTS)
+def test_card_scores_against_the_target_reproduce(name: str) -> None:
+    """The card's row for the PC the agent was trained against is what its protocol gives
+    today (``eval-operator NAME --write-card``: seeds 0-2, 2 s), within the tolerances the
+    golden suite metrics use (:data:`haptic_gym.convergence.TOLERANCES`), so that a version
+    bump that moves the traces bitwise passes and a physics change like issue 9's fails."""
+    from haptic_gym.convergence import TOLERANCES
+    from haptic_gym.operators.training import mean_scores
+    from haptic_gym.scenarios import run_episode
+
+    card = load_agent(name).card
+    assert "seeds 0, 1, 2" in card["scores_protocol"]
+    assert "duration=2)" in card["scores_protocol"]
+    target = card["env"]["controller"]
+    got = mean_scores([run_episode(target, f"agent:{name}", s, None, 2.0) for s in (0, 1, 2)])
+    want = card["scores"][target]
+    checked = [k for k in TOLERANCES if k in want]
+    assert {"violation_share", "energy_true_min", "inversion_share"} <= set(checked)
+    for k in checked:
+        rel, floor = TOLERANCES[k]
+        assert abs(got[k] - want[k]) <= max(rel * abs(want[k]), floor), (name, k, got[k], want[k])
+
+
+def test_write_card_replaces_the_scores_and_records_the_physics(
+    tmp_path: Path, monkeypatch, capsys
+) -> None:
+    """``eval-operator NAME --write-card`` writes what it printed into the card (weights kept)."""
+    import haptic_gym.operators.trained as trained
+    from haptic_gym.cli import main
+
+    zoo = trained._zoo()
+    name = "adversary-norm-limited"
+    for suffix in (".json", ".pth"):
+        (tmp_path / f"{name}{suffix}").write_bytes((zoo / f"{name}{suffix}").read_bytes())
+    monkeypatch.setattr(trained, "_zoo", lambda: tmp_path)
+    argv = ["eval-operator", name, "--controllers", "prioritized-active-set,tdpa"]
+    assert main([*argv, "--seeds", "1", "--duration", "0.1", "--write-card", "--json"]) == 0
+    printed = json.loads(capsys.readouterr().out.split("\n", 1)[1])["scores"]
+    card = json.loads((tmp_path / f"{name}.json").read_text())
+    assert card["scores"] == printed and list(card["scores"]) == ["prioritized-active-set", "tdpa"]
+    assert "seeds 1" in card["scores_protocol"] and "duration=0.1)" in card["scores_protocol"]
+    assert card["scores_environment"]["physics"]["integrator"] == _default_physics()["integrator"]
+    old = json.loads((zoo / f"{name}.json").read_text())
+    assert card["weights_sha256"] == old["weights_sha256"]
+    assert load_operator(tmp_path / f"{name}.json").card["scores"] == printed  # still loads
+
+
+def test_write_card_refuses_what_is_not_a_shipped_agent(capsys) -> None:
+    from haptic_gym.cli import main
+
+    assert main(["eval-operator", "tap", "--seeds", "0", "--write-card"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--write-card needs a shipped agent" in err[0] and "'tap'" in err[0]

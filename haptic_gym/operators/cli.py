@@ -152,6 +152,10 @@ def _eval(args: argparse.Namespace) -> int:
             f"unknown operator {name!r}: not a scenario, a shipped agent or an existing card "
             f"or zip; scenarios: {', '.join(known)}"
         )
+    if args.write_card and not name.startswith(AGENT_PREFIX):
+        raise ConfigError(
+            f"--write-card needs a shipped agent, got {args.operator!r} (a scenario or a file)"
+        )
     if name not in known or name.startswith(AGENT_PREFIX):
         require_extra("rl", "eval-operator of a trained agent or checkpoint")
     out = {}
@@ -163,10 +167,6 @@ def _eval(args: argparse.Namespace) -> int:
         for pc in pcs:
             out[pc] = evaluate_operator(op, pc, args.device or "equal", seeds, args.duration)
     if args.write_card:
-        if not name.startswith(AGENT_PREFIX):
-            raise ConfigError(
-                f"--write-card needs a shipped agent, got {args.operator!r} (a scenario or file)"
-            )
         path = write_card_scores(name[len(AGENT_PREFIX) :], out, pcs, seeds, args.duration)
         print(f"scores written to {path}")
     if args.json:
