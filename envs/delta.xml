@@ -70,7 +70,12 @@
   <worldbody>
     <light pos="0.3 -0.3 0.4" dir="-0.5 0.5 -1" diffuse="0.8 0.8 0.8" castshadow="false"/>
     <light pos="-0.3 0.3 0.4" dir="0.5 -0.5 -1" diffuse="0.4 0.4 0.4" castshadow="false"/>
-    <camera name="front" pos="0.45 -0.45 0.0" xyaxes="0.7071 0.7071 0 -0.25 0.25 0.935"/>
+    <!-- "front": 25 degrees above the horizon, 60 degrees round from -y, 0.65 m from the middle
+         of the scene; at 480x480 (fovy 45) it frames the whole device and the wall plate, with
+         about 6% margin, for every handle position of the target box and wall heights -0.27 to
+         -0.11 m (tests/test_video.py projects their outlines into the frame) -->
+    <camera name="front" pos="0.305 -0.528 0.163" xyaxes="0.8660 0.5 0 -0.2113 0.3660 0.9063"
+            fovy="45"/>
     <geom name="floor" type="plane" pos="0 0 -0.32" size="0.4 0.4 0.01" material="grid"/>
     <geom name="base" type="cylinder" pos="0 0 0.006" size="0.11 0.006" rgba="0.3 0.3 0.35 1"/>
     <geom name="wall" type="box" pos="0 0 -0.17" size="0.12 0.12 0.0005"

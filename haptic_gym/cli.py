@@ -130,6 +130,12 @@ def _run(args: argparse.Namespace) -> int:
     from haptic_gym.provenance import environment, loop_physics
     from haptic_gym.scenarios import make_scenario_env, rollout
 
+    render: dict = {}
+    if args.video:  # before any work: the extra, then an OpenGL context
+        from haptic_gym.video import require_video
+
+        require_video("run --video")
+        render = {"render_mode": "rgb_array"}
     try:
         env, op = make_scenario_env(
             args.controller,
@@ -139,7 +145,12 @@ def _run(args: argparse.Namespace) -> int:
             observer=args.observer,
             port=args.port,
             sensing=args.sensing,
+            **render,
         )
+        if args.video:
+            from haptic_gym.video import EpisodeVideo
+
+            env = EpisodeVideo(env, args.video)
         trace, info = rollout(env, op, args.seed, progress=not args.json, label=args.scenario)
     except ValueError as exc:
         print(f"haptic-gym run: error: {exc}", file=sys.stderr)
@@ -171,6 +182,8 @@ def _run(args: argparse.Namespace) -> int:
 
         path = plot_episode(trace, args.plot, f"{args.controller} — {args.scenario}")
         print(f"figure: {path}", file=sys.stderr)
+    if args.video:
+        print(f"video: {args.video} ({env.frames} frames at {env.fps} fps)", file=sys.stderr)
     return 0
 
 
@@ -238,6 +251,13 @@ def build_parser() -> argparse.ArgumentParser:
         type=arg_out_file((".png", ".pdf", ".svg")),
         default=None,
         help="write a figure in the paper's layout here (.png, .pdf or .svg)",
+    )
+    r.add_argument(
+        "--video",
+        type=arg_out_file((".mp4",), new=True, parents=False),
+        default=None,
+        help="write a video of the episode here (.mp4, a new file in an existing folder; "
+        "50 frames per simulated second; video extra, MUJOCO_GL=egl without a display)",
     )
     r.add_argument("--json", action="store_true", help="print the metrics as JSON")
     r.set_defaults(func=_run)

@@ -61,6 +61,7 @@ AGENT_NAME_RE = re.compile(r"[A-Za-z0-9_-]{1,128}")
 EXTRAS: dict[str, tuple[str, ...]] = {
     "rl": ("torch", "stable_baselines3"),
     "ray": ("ray",),
+    "video": ("imageio", "imageio_ffmpeg"),
 }
 
 
@@ -400,9 +401,18 @@ def _out_dir(s: str) -> str:
 arg_out_dir = _argtype(_out_dir, "folder")
 
 
-def arg_out_file(suffixes: Sequence[str]) -> Callable[[str], str]:
+def arg_out_file(
+    suffixes: Sequence[str], *, new: bool = False, parents: bool = True
+) -> Callable[[str], str]:
     """An argparse ``type=`` for a file to write: one of ``suffixes``, not a folder, not
-    inside a file (its parent folders are created when it is written)."""
+    inside a file.
+
+    Args:
+        suffixes: Accepted endings, lower case with the dot (``(".png", ".pdf")``).
+        new: Refuse a file that already exists (nothing is overwritten).
+        parents: Missing parent folders are created when the file is written; ``False``
+            refuses a path whose folder does not exist.
+    """
 
     def conv(s: str) -> str:
         p = Path(s)
@@ -413,6 +423,10 @@ def arg_out_file(suffixes: Sequence[str]) -> Callable[[str], str]:
         for parent in p.parents:
             if parent.exists() and not parent.is_dir():
                 raise ConfigError(f"{s!r} is inside a file ({str(parent)!r})")
+        if new and p.exists():
+            raise ConfigError(f"{s!r} already exists; give a new file (nothing is overwritten)")
+        if not parents and not p.parent.is_dir():
+            raise ConfigError(f"folder {str(p.parent)!r} of {s!r} does not exist; create it first")
         return s
 
     return _argtype(conv, "file")

@@ -729,18 +729,24 @@ class HapticWallEnv(gym.Env):
 
     # ------------------------------------------------------------------ rendering
     def render(self) -> np.ndarray | None:
-        """An RGB frame (``"rgb_array"``, uint8 H×W×3) or a viewer sync (``"human"``)."""
+        """An RGB frame (``"rgb_array"``, uint8 H×W×3) or a viewer sync (``"human"``).
+
+        The frame is the ``front`` camera's view of the current state, drawn from a render-only
+        copy of the positions (:class:`~haptic_gym.envs.rendering.FrameRenderer`): rendering
+        never changes the episode's numbers. At the default 480×480 (and any frame at least as
+        wide as it is tall) it shows the whole device and the wall plate for every handle
+        position of the target box.
+        """
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode=...")
             return None
-        import mujoco
-
         dev = self.loop.device
         if self.render_mode == "rgb_array":
+            from haptic_gym.envs.rendering import FrameRenderer
+
             if self._renderer is None:
-                self._renderer = mujoco.Renderer(dev.model, self.height, self.width)
-            self._renderer.update_scene(dev.data, camera="front")
-            return self._renderer.render()
+                self._renderer = FrameRenderer(dev.model, self.width, self.height)
+            return self._renderer.render(dev.data)
         if self._viewer is None:
             import mujoco.viewer
 

@@ -1,0 +1,150 @@
+"""What a person sees: the ``front`` camera's frames of the device, and where things land in them.
+
+:class:`FrameRenderer` draws the simulation's current state from a copy of its positions (a
+render-only ``MjData``), so rendering never writes to the data the haptic loop integrates:
+an episode's numbers are the same with and without frames. :func:`outline_points` and
+:func:`project` say where the device's and the wall's extremities land in a frame (pixels),
+which is how the tests check that nothing is cropped.
+
+Needs MuJoCo's renderer (``MUJOCO_GL=egl`` headless) for :class:`FrameRenderer` only.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+__all__ = ["CAMERA", "FrameRenderer", "outline_points", "project", "shown_geoms"]
+
+#: The camera every ``"rgb_array"`` frame is taken from (``envs/delta.xml``).
+CAMERA = "front"
+
+#: Points sampled around each circular edge (cylinder caps, capsule and sphere ends).
+_RIM = 16
+
+
+def shown_geoms(model: mujoco.MjModel) -> list[int]:
+    """Ids of the geoms a frame must show whole: every geom but the floor (the device's base,
+    capstans, arms, forearms, platform and handle, the hand target and the wall plate)."""
+    return [i for i in range(model.ngeom) if model.geom(i).name != "floor"]
+
+
+def _circle(radius: float, z: float) -> np.ndarray:
+    a = np.linspace(0.0, 2.0 * math.pi, _RIM, endpoint=False)
+    return np.stack([radius * np.cos(a), radius * np.sin(a), np.full(_RIM, z)], axis=1)
+
+
+def _local_outline(gtype: int, size: np.ndarray) -> np.ndarray:
+    """Points on a geom's surface, in its frame, whose hull bounds it (to within the rim)."""
+    g = mujoco.mjtGeom
+    if gtype == g.mjGEOM_BOX:
+        s = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], float)
+        return s * size[:3]
+    if gtype == g.mjGEOM_CYLINDER:
+        r, h = float(size[0]), float(size[1])
+        return np.concatenate([_circle(r, -h), _circle(r, h)])
+    if gtype in (g.mjGEOM_CAPSULE, g.mjGEOM_SPHERE):
+        r = float(size[0])
+        h = float(size[1]) if gtype == g.mjGEOM_CAPSULE else 0.0
+        pts = []
+        for z in (-h, h):  # each end's sphere: its three great circles' extremes
+            pts.append(_circle(r, z))
+            pts.append(np.array([[0.0, 0.0, z - r], [0.0, 0.0, z + r]]))
+            a = np.linspace(0.0, 2.0 * math.pi, _RIM, endpoint=False)
+            pts.append(np.stack([r * np.cos(a), np.zeros(_RIM), z + r * np.sin(a)], axis=1))
+            pts.append(np.stack([np.zeros(_RIM), r * np.cos(a), z + r * np.sin(a)], axis=1))
+        return np.concatenate(pts)
+    raise ValueError(f"outline of geom type {gtype} is not implemented")
+
+
+def outline_points(
+    model: mujoco.MjModel, data: mujoco.MjData, geoms: list[int] | None = None
+) -> np.ndarray:
+    """World positions (m, shape ``(n, 3)``) on the surfaces of ``geoms`` (default
+    :func:`shown_geoms`) at ``data``'s pose (``data.geom_xpos``/``geom_xmat`` as the last
+    forward pass left them): box corners, cylinder rims, capsule and sphere ends."""
+    ids = shown_geoms(model) if geoms is None else geoms
+    out = []
+    for i in ids:
+        local = _local_outline(int(model.geom_type[i]), model.geom_size[i])
+        rot = data.geom_xmat[i].reshape(3, 3)
+        out.append(data.geom_xpos[i] + local @ rot.T)
+    return np.concatenate(out)
+
+
+def project(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    points: np.ndarray,
+    width: int,
+    height: int,
+    camera: str = CAMERA,
+) -> np.ndarray:
+    """Pixel coordinates ``(u, v)`` of world ``points`` (m) in a ``width``×``height`` frame of
+    ``camera`` (a pinhole with the camera's vertical field of view ``fovy``, square pixels;
+    ``u`` from the left edge, ``v`` from the top edge, pixel centres at ``k + 0.5``).
+
+    Points behind the camera get ``nan``.
+    """
+    cam = model.camera(camera).id
+    pos = data.cam_xpos[cam]
+    rot = data.cam_xmat[cam].reshape(3, 3)  # columns: right, up, backwards
+    pc = (np.asarray(points, dtype=np.float64) - pos) @ rot
+    depth = -pc[:, 2]
+    f = 0.5 * height / math.tan(math.radians(float(model.cam_fovy[cam])) / 2.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = 0.5 * width + f * pc[:, 0] / depth
+        v = 0.5 * height - f * pc[:, 1] / depth
+    behind = depth <= 0.0
+    u[behind] = np.nan
+    v[behind] = np.nan
+    return np.stack([u, v], axis=1)
+
+
+class FrameRenderer:
+    """RGB frames of a live simulation, drawn from a render-only copy of its positions.
+
+    :meth:`render` copies ``qpos`` and the mocap poses of ``data`` into its own ``MjData``,
+    runs the position kinematics there (``mj_kinematics``, ``mj_camlight``) and draws that;
+    the simulation's ``data`` is only read.
+
+    Args:
+        model: The model (shared with the simulation: the wall plate's drawn height lives
+            in it).
+        width, height: Frame size (pixels).
+        camera: Camera name.
+    """
+
+    def __init__(
+        self, model: mujoco.MjModel, width: int, height: int, camera: str = CAMERA
+    ) -> None:
+        self.model = model
+        self.camera = camera
+        self.data = mujoco.MjData(model)
+        # the offscreen buffer must hold the frame (a drawing setting: no effect on physics)
+        vis = model.vis.global_
+        vis.offwidth, vis.offheight = max(vis.offwidth, width), max(vis.offheight, height)
+        self._renderer = mujoco.Renderer(model, height, width)
+
+    def sync(self, data: mujoco.MjData) -> mujoco.MjData:
+        """Copy ``data``'s positions into the render-only data and run its kinematics."""
+        d = self.data
+        d.qpos[:] = data.qpos
+        d.mocap_pos[:] = data.mocap_pos
+        d.mocap_quat[:] = data.mocap_quat
+        mujoco.mj_kinematics(self.model, d)
+        mujoco.mj_camlight(self.model, d)
+        return d
+
+    def render(self, data: mujoco.MjData) -> np.ndarray:
+        """The frame of ``data``'s current pose (uint8, height × width × 3)."""
+        self._renderer.update_scene(self.sync(data), camera=self.camera)
+        return self._renderer.render()
+
+    def close(self) -> None:
+        """Release the GL context (safe to call twice)."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
