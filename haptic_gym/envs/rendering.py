@@ -16,7 +16,7 @@ import math
 import mujoco
 import numpy as np
 
-__all__ = ["CAMERA", "FrameRenderer", "outline_points", "project", "shown_geoms"]
+__all__ = ["CAMERA", "FrameRenderer", "copy_pose", "outline_points", "project", "shown_geoms"]
 
 #: The camera every ``"rgb_array"`` frame is taken from (``envs/delta.xml``).
 CAMERA = "front"
@@ -103,12 +103,26 @@ def project(
     return np.stack([u, v], axis=1)
 
 
+def copy_pose(model: mujoco.MjModel, src: mujoco.MjData, dst: mujoco.MjData) -> mujoco.MjData:
+    """Copy ``src``'s positions (``qpos``, mocap poses) into ``dst`` and run ``dst``'s position
+    kinematics and camera poses (``mj_kinematics``, ``mj_camlight``); ``src`` is only read.
+
+    Returns:
+        ``dst``, posed as ``src`` is now.
+    """
+    dst.qpos[:] = src.qpos
+    dst.mocap_pos[:] = src.mocap_pos
+    dst.mocap_quat[:] = src.mocap_quat
+    mujoco.mj_kinematics(model, dst)
+    mujoco.mj_camlight(model, dst)
+    return dst
+
+
 class FrameRenderer:
     """RGB frames of a live simulation, drawn from a render-only copy of its positions.
 
-    :meth:`render` copies ``qpos`` and the mocap poses of ``data`` into its own ``MjData``,
-    runs the position kinematics there (``mj_kinematics``, ``mj_camlight``) and draws that;
-    the simulation's ``data`` is only read.
+    :meth:`render` copies the pose of ``data`` into its own ``MjData`` (:func:`copy_pose`)
+    and draws that; the simulation's ``data`` is only read.
 
     Args:
         model: The model (shared with the simulation: the wall plate's drawn height lives
@@ -128,19 +142,10 @@ class FrameRenderer:
         vis.offwidth, vis.offheight = max(vis.offwidth, width), max(vis.offheight, height)
         self._renderer = mujoco.Renderer(model, height, width)
 
-    def sync(self, data: mujoco.MjData) -> mujoco.MjData:
-        """Copy ``data``'s positions into the render-only data and run its kinematics."""
-        d = self.data
-        d.qpos[:] = data.qpos
-        d.mocap_pos[:] = data.mocap_pos
-        d.mocap_quat[:] = data.mocap_quat
-        mujoco.mj_kinematics(self.model, d)
-        mujoco.mj_camlight(self.model, d)
-        return d
-
     def render(self, data: mujoco.MjData) -> np.ndarray:
         """The frame of ``data``'s current pose (uint8, height × width × 3)."""
-        self._renderer.update_scene(self.sync(data), camera=self.camera)
+        pose = copy_pose(self.model, data, self.data)
+        self._renderer.update_scene(pose, camera=self.camera)
         return self._renderer.render()
 
     def close(self) -> None:
