@@ -154,6 +154,18 @@ def test_the_old_camera_was_cropped(posed) -> None:
         model.cam_pos[cam], model.cam_quat[cam] = saved
 
 
+@needs_gl
+def test_frames_larger_than_the_model_buffer() -> None:
+    """A 1280×720 frame (the model's offscreen buffer is 640×480) renders a scene."""
+    from haptic_gym.envs.haptic_wall import HapticWallEnv
+
+    env = HapticWallEnv(render_mode="rgb_array", width=1280, height=720)
+    env.reset(seed=0)
+    img = env.render()
+    env.close()
+    assert img.shape == (720, 1280, 3) and img.std() > 5.0
+
+
 # ----------------------------------------------------------------------------- video
 def _frames(path: str) -> tuple[int, tuple[int, int], float]:
     import imageio.v2 as imageio
