@@ -32,7 +32,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     # pure functions of a trace: read the trace schema's tolerances
     ("metrics", ("haptic_gym.metrics",)),
     ("envs", ("haptic_gym.envs", "haptic_gym")),
-    ("wrappers", ("haptic_gym.wrappers",)),
+    ("wrappers", ("haptic_gym.wrappers", "haptic_gym.video")),
     ("operators", ("haptic_gym.operators",)),
     ("scenarios", ("haptic_gym.scenarios",)),
     # studies over scenarios: the leaderboard and the physics-convergence study
