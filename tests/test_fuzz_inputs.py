@@ -397,6 +397,13 @@ def cli_cases(file_path: str, dir_path: str) -> dict[str, list]:
             (["run"], "--device", unknown),
             (["run"], "--controller", unknown),
             (["run"], "--plot", st.sampled_from([dir_path, "fig.txt", file_path + "/x.png"])),
+            (
+                ["run"],
+                "--video",
+                st.sampled_from(
+                    [dir_path, "ep.avi", "ep", file_path + "/x.mp4", "no_dir/x.mp4", file_path]
+                ),
+            ),
         ],
         "leaderboard": [
             (["leaderboard"], "--seeds", bad_int_text(1, 1000)),
