@@ -126,11 +126,11 @@ def _timed_rows(seconds: float, controller: str, active: bool, repeats: int) -> 
     register_envs()
     n = max(20, int(seconds * LOOP_RATE / repeats) // 20 * 20)
     per = 20  # the env's default operator rate: 250 Hz
-    bare_dev = DeltaDevice()
-    bare_dev.set_timestep(TS / DEFAULT_SUBSTEPS)
-    bare_dev.set_integrator(DEFAULT_INTEGRATOR)
-    bare_dev.assemble((0.0, 0.0, -0.168))
-    m, d = bare_dev.model, bare_dev.data
+    # bare stepping of the same scene: the loop's own model (hand, friction, integrator) in
+    # the held contact, the motors' torques held at what the loop last commanded
+    bare = _held_contact_loop(controller, "python", active)
+    bare.run(per * 10)
+    m, d = bare.device.model, bare.device.data
     loops = {"python tick": _held_contact_loop(controller, "python", active)}
     if kernel.AVAILABLE:
         loops["compiled tick"] = _held_contact_loop(controller, "compiled", active)
@@ -165,15 +165,18 @@ def _timed_rows(seconds: float, controller: str, active: bool, repeats: int) -> 
 
 def bench_env(
     seconds: float = 2.0,
-    controller: str = "prioritized-box",
+    controller: str | None = None,
     active: bool = True,
     repeats: int = 5,
 ) -> str:
     """Ticks/s of bare MuJoCo stepping, the compiled tick, the Python tick and the env.
 
     All in this process, on one core, with the default physics (RK4, one step per tick):
-    bare ``mj_step`` from Python; :class:`HapticLoop` with the compiled and with the Python
-    tick (held contact on the wall, ``controller``); ``gym.make("HapticWall-v0")`` stepped with
+    bare ``mj_step`` from Python on the loop's own model in the same held contact (hand,
+    friction and integrator configured; the motors' torques held); :class:`HapticLoop` with the
+    compiled and with the Python
+    tick (held contact on the wall, ``controller``: the env's default PC when ``None``);
+    ``gym.make("HapticWall-v0")`` stepped with
     a fixed, pre-drawn action sequence (observation, reward, info included). ``seconds`` of
     simulated time per path, split into ``repeats`` interleaved rounds after a warm-up round;
     each rate is the median over the rounds.
@@ -181,6 +184,10 @@ def bench_env(
     Returns:
         A Markdown table: ticks/s, × real time (5000 ticks/s), share of bare stepping, µs/tick.
     """
+    if controller is None:
+        from haptic_gym.envs.haptic_wall import DEFAULT_CONTROLLER
+
+        controller = DEFAULT_CONTROLLER
     r = _timed_rows(seconds, controller, active, repeats)
     bare = r["bare"]
     names = {

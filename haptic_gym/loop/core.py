@@ -161,15 +161,21 @@ class HapticLoop:
         dev.set_hand(self.hand)
         self._compiled = None
         self._damper_inertia = None
+        self._kspec = None  # (pc, haptic_gym.passivity.kernels.kernel_spec(pc)), see run()
+        self._geo_for = None  # the damper inertia the Python tick last handed the PC
+        self._warn_view = None
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
         state["_compiled"] = None  # holds raw MuJoCo addresses; rebuilt after unpickling
+        state["_warn_view"] = None  # a view onto this process's MjData
         return state
 
     def set_controller(self, controller) -> None:
         """Swap the PC (takes effect at the next tick; call :meth:`reset` for a clean start)."""
         self.pc = controller
+        self._kspec = None
+        self._geo_for = None
 
     @property
     def physics(self) -> dict[str, object]:
@@ -214,6 +220,8 @@ class HapticLoop:
         self._pending_i = 0
         self._tau_amp = (0.0, 0.0, 0.0)  # amplifier output at the end of the last tick (N·m)
         self._damper_inertia = None  # (encoder angles, inertia) of loop.tick.damper_inertia
+        self._kspec = None
+        self._geo_for = None
         r = fk_jac(qe[0], qe[1], qe[2], dev.kin.consts)
         self._x_prev = (r[0], r[1], r[2])
         self._f_held_cart = (0.0, 0.0, 0.0)
@@ -323,6 +331,27 @@ class HapticLoop:
             )
         return "python"
 
+    def _kernel_spec(self, kernel):
+        """The PC's kernel spec, built once per PC object and reset; its state (observer energy,
+        held command) refreshed from the Python PC on every run, as ``kernel_spec`` reads it."""
+        pc = self.pc
+        cached = self._kspec
+        if cached is None or cached[0] is not pc:
+            spec = kernel.kernel_spec(pc)
+            self._kspec = (pc, spec)
+            return spec
+        spec = cached[1]
+        if spec is not None:
+            state = spec[2]
+            state[0] = pc.observer.energy
+            if pc._held is None:
+                state[1] = pc._h0
+                state[2] = pc._h1
+                state[3] = pc._h2
+            else:  # the last tick had another dimension: nothing held in 3-D
+                state[1] = state[2] = state[3] = 0.0
+        return spec
+
     def run(self, n: int) -> RunStats:
         """Run ``n`` ticks (stops early on divergence) and return what they did."""
         if self.diverged or n <= 0:
@@ -332,7 +361,7 @@ class HapticLoop:
         if self.tick_mode != "python":
             from haptic_gym.loop import kernel
 
-            spec = kernel.kernel_spec(self.pc) if kernel.AVAILABLE else None
+            spec = self._kernel_spec(kernel) if kernel.AVAILABLE else None
             if not kernel.AVAILABLE:
                 _say_python_tick_once()
             if spec is None and self.tick_mode == "compiled":
@@ -348,7 +377,9 @@ class HapticLoop:
         self.device.data.mocap_pos[self.device.mocap_target] = self.target
         if not diverged:
             data = self.device.data
-            warn = int(np.sum(data.warning.number))
+            if self._warn_view is None:  # a view onto MjData's warning counters
+                self._warn_view = data.warning.number
+            warn = int(self._warn_view.sum())
             if warn > self._warn0:
                 diverged = "MuJoCo warning: " + ", ".join(
                     mujoco.mjtWarning(i).name

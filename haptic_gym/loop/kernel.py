@@ -731,6 +731,7 @@ class CompiledTick:
         self.io = np.zeros((5, 3))
         self.pc_out = np.zeros(_pck.OUT_SIZE)
         self.no_trace = np.zeros((0, 58))
+        self._geo_for: tuple[int, int] | None = None  # (inertia, params) handed over last run
         self.m_addr = dev.model._address
         self.d_addr = dev.data._address
 
@@ -747,26 +748,32 @@ class CompiledTick:
         st, dev = self.st, loop.device
         pc = loop.pc
         geo = bool(getattr(pc, "uses_geometry", False))
-        if geo:  # as run_python: the device's own inertia once per run, then g every tick
+        if geo:  # as run_python: the damper inertia once per run, then g every tick
             from haptic_gym.loop.tick import damper_inertia
 
-            pc.set_geometry(None, damper_inertia(loop))
-            if not _pck.geometry_into(pc, pc_params):  # pragma: no cover - a 3x3 inertia
-                raise RuntimeError("the port inertia is not 3x3")
-        st[S_P : S_P + 3] = loop._q_true
-        st[S_O : S_O + 3] = loop._q_enc
-        st[S_W : S_W + 3] = loop._vel
-        st[S_H : S_H + 3] = loop._tau_held
-        st[S_XP : S_XP + 3] = loop._x_prev
-        st[S_FH : S_FH + 3] = loop._f_held_cart
-        st[S_ETRUE] = loop.energy_true
-        st[S_TICK] = loop.tick
-        st[S_TGT : S_TGT + 3] = loop.target
-        st[S_Y : S_Y + 3] = loop._tau_amp
-        st[S_HI] = loop._hist_i
-        st[S_PI] = loop._pending_i
-        st[S_K : S_K + 3] = loop.last_tau_cmd
-        st[S_PEN] = loop.last_penetration
+            m = damper_inertia(loop)
+            if self._geo_for != (id(m), id(pc_params)):  # else both hold it already
+                pc.set_geometry(None, m)
+                if not _pck.geometry_into(pc, pc_params):  # pragma: no cover - a 3x3 inertia
+                    raise RuntimeError("the port inertia is not 3x3")
+                self._geo_for = (id(m), id(pc_params))
+        # one assignment for the carried state (S_P .. S_PEN are consecutive)
+        st[S_P : S_PEN + 1] = (
+            *loop._q_true,
+            *loop._q_enc,
+            *loop._vel,
+            *loop._tau_held,
+            *loop._x_prev,
+            *loop._f_held_cart,
+            loop.energy_true,
+            loop.tick,
+            *loop.target,
+            *loop._tau_amp,
+            loop._hist_i,
+            loop._pending_i,
+            *loop.last_tau_cmd,
+            loop.last_penetration,
+        )
         tb = loop.trace_buffer
         st[S_TN] = tb.n
         if len(loop._hist):
@@ -809,32 +816,33 @@ class CompiledTick:
             self.pc_out,
         )
         done = int(acc[A_DONE])
-        loop._q_true = (float(st[S_P]), float(st[S_P + 1]), float(st[S_P + 2]))
-        loop._q_enc = (float(st[S_O]), float(st[S_O + 1]), float(st[S_O + 2]))
-        loop._vel = (float(st[S_W]), float(st[S_W + 1]), float(st[S_W + 2]))
-        loop._tau_held = (float(st[S_H]), float(st[S_H + 1]), float(st[S_H + 2]))
-        loop._x_prev = (float(st[S_XP]), float(st[S_XP + 1]), float(st[S_XP + 2]))
-        loop._f_held_cart = (float(st[S_FH]), float(st[S_FH + 1]), float(st[S_FH + 2]))
-        loop.energy_true = float(st[S_ETRUE])
-        loop.tick = int(st[S_TICK])
-        loop.target = (float(st[S_TGT]), float(st[S_TGT + 1]), float(st[S_TGT + 2]))
-        loop._tau_amp = (float(st[S_Y]), float(st[S_Y + 1]), float(st[S_Y + 2]))
-        loop._hist_i = int(st[S_HI])
-        loop._pending_i = int(st[S_PI])
+        v = st.tolist()
+        loop._q_true = tuple(v[S_P : S_P + 3])
+        loop._q_enc = tuple(v[S_O : S_O + 3])
+        loop._vel = tuple(v[S_W : S_W + 3])
+        loop._tau_held = tuple(v[S_H : S_H + 3])
+        loop._x_prev = tuple(v[S_XP : S_XP + 3])
+        loop._f_held_cart = tuple(v[S_FH : S_FH + 3])
+        loop.energy_true = v[S_ETRUE]
+        loop.tick = int(v[S_TICK])
+        loop.target = tuple(v[S_TGT : S_TGT + 3])
+        loop._tau_amp = tuple(v[S_Y : S_Y + 3])
+        loop._hist_i = int(v[S_HI])
+        loop._pending_i = int(v[S_PI])
         for i in range(len(loop._hist)):
             loop._hist[i] = self.hist[i].tolist()
         for i in range(len(loop._pending)):
             loop._pending[i] = self.pend[i].tolist()
-        loop.last_tau_cmd = (float(st[S_K]), float(st[S_K + 1]), float(st[S_K + 2]))
-        loop.last_penetration = float(st[S_PEN])
-        tb.n = int(st[S_TN])
+        loop.last_tau_cmd = tuple(v[S_K : S_K + 3])
+        loop.last_penetration = v[S_PEN]
+        tb.n = int(v[S_TN])
         tb.overflow = bool(acc[A_OVERFLOW])
         out = self.pc_out
         if done:
             loop.last_x = loop._x_prev
             if not acc[A_DIVERGED]:
-                loop.last_xdot = (float(st[S_XDOT]), float(st[S_XDOT + 1]), float(st[S_XDOT + 2]))
-                loop.last_force = (float(st[S_F]), float(st[S_F + 1]), float(st[S_F + 2]))
+                loop.last_xdot = tuple(v[S_XDOT : S_XDOT + 3])
+                loop.last_force = tuple(v[S_F : S_F + 3])
             loop.last_alpha = float(out[5])
             loop.last_alpha_o = float(out[6])
             loop.last_energy_after = float(out[3] + out[4])

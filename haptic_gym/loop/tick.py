@@ -191,7 +191,10 @@ def run_python(loop: Any, n: int) -> tuple[RunStats, str]:
         set_geo = loop.pc.set_geometry
         gvec = np.zeros(3)
         mg = memoryview(gvec)
-        set_geo(None, damper_inertia(loop))
+        m_damp = damper_inertia(loop)
+        if loop._geo_for is not m_damp:  # else the PC holds it already
+            set_geo(None, m_damp)
+            loop._geo_for = m_damp
     fref, vv, fmax, dxa, fheld = (np.zeros(3) for _ in range(5))
     mf, mv, mm, md, mh = (memoryview(a) for a in (fref, vv, fmax, dxa, fheld))
     if not cart:

@@ -1195,6 +1195,7 @@ def write_back(
     Raises:
         ValueError: if ``state`` (or ``out``, ``params``) is too short.
     """
+    # called once per compiled run (the operator rate): plain lists, no numpy reductions
     st = np.asarray(state, dtype=np.float64)
     if st.shape != (STATE_SIZE,):
         raise ValueError(f"state must have shape ({STATE_SIZE},), got {st.shape}")
@@ -1203,8 +1204,9 @@ def write_back(
         if p.shape != (PARAMS_SIZE,):
             raise ValueError(f"params must have shape ({PARAMS_SIZE},), got {p.shape}")
         pc.set_geometry(p[P_G : P_G + 3].copy() if p[P_PULL] != 0.0 else None)
-    pc.observer.energy = float(st[0])
-    pc._h0, pc._h1, pc._h2 = (float(x) for x in st[1:4])
+    e, h0, h1, h2 = st.tolist()
+    pc.observer.energy = e
+    pc._h0, pc._h1, pc._h2 = h0, h1, h2
     pc._held = None
     if out is None:
         return
@@ -1215,8 +1217,8 @@ def write_back(
         pc._res = Dissipation(np.zeros(3))
         pc._out = memoryview(pc._res.f_cmd)
     res = pc._res
-    res.f_cmd[:] = o[0:3]
-    res.energy = float(o[3])
-    res.dissipated = float(o[4])
-    res.alpha = float(o[5])
-    res.alpha_o = float(o[6])
+    c0, c1, c2, res.energy, res.dissipated, res.alpha, res.alpha_o = o[:OUT_SIZE].tolist()
+    f = pc._out
+    f[0] = c0
+    f[1] = c1
+    f[2] = c2
