@@ -18,6 +18,7 @@ name                       source
 ``ranking-sensing``        both leaderboards' rankings side by side
 ``chatter``                both leaderboards' chatter share per cell, actuator-aware PCs
 ``paper-claims``           the paper's claims, run when the table is made (seed 0)
+``bench-controllers``      ``haptic-gym bench controllers`` (run when the table is made)
 ``bench-env``              ``haptic-gym bench env`` (run when the table is made)
 ``agents-violations``      the shipped agents' cards (``scores``: ``haptic-gym eval-operator
                            NAME --controllers ... --write-card``), share of ticks over a limit
@@ -286,6 +287,14 @@ def _chatter(run: bool) -> str | None:
     return "\n".join([*out, "", f"`prioritized-active-set` {tally} (bold: the lowest of the row)."])
 
 
+def _bench_controllers(run: bool) -> str | None:
+    if not run:
+        return None
+    from haptic_gym.bench import bench_controllers
+
+    return bench_controllers()
+
+
 def _bench_env(run: bool) -> str | None:
     if not run:
         return None
@@ -343,6 +352,7 @@ TABLES: dict[str, Callable[[bool], str | None]] = {
     "ranking-sensing": _ranking_sensing,
     "chatter": _chatter,
     "paper-claims": _paper_claims,
+    "bench-controllers": _bench_controllers,
     "bench-env": _bench_env,
     "agents-violations": _agents("violation_share", lambda v: f"{v:.3f}"),
     "agents-impulse": _agents("violation_impulse", lambda v: f"{v:.3g}"),
