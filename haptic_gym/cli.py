@@ -70,7 +70,7 @@ def _bench(args: argparse.Namespace) -> int:
     elif args.what == "env":
         from haptic_gym.envs.bench import bench_env
 
-        print(bench_env(seconds=args.seconds))
+        print(bench_env(seconds=args.seconds, controller=args.controller))
     elif args.what == "leaderboard":
         from haptic_gym.leaderboard.cli import bench_cli
 
@@ -219,6 +219,11 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"simulated seconds per env run, at most {MAX_RECORDED_SECONDS:g} (default 2)",
     )
     b.add_argument("--seed", type=arg_int(0, MAX_SEED), default=0)
+    b.add_argument(
+        "--controller",
+        default=None,
+        help="env: the PC of the loop and env rows (default: the env's default PC)",
+    )
     c = b.add_argument_group("convergence")
     c.add_argument("--suite", default="suite-v0", help="suite whose cells are studied")
     c.add_argument("--controllers", default=None, help="comma-separated (default: all built-in)")
