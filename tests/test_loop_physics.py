@@ -201,3 +201,50 @@ def test_without_numba_the_python_tick_runs_and_says_so_once(monkeypatch) -> Non
     assert len(rec) == 1
     with pytest.raises(ValueError, match="numba"):
         HapticLoop(make_controller("none"), tick="compiled")
+
+
+class _Broken:
+    """A plug-in PC whose step returns ``out`` (a Dissipation-like object or garbage)."""
+
+    energy = 0.0
+
+    def __init__(self, name, out):
+        self.name = name
+        self.out = out
+
+    def reset(self):
+        pass
+
+    def step(self, f_ref, v, f_max, dx=None, f_held=None):
+        return self.out
+
+
+def _res(cmd):
+    r = type("R", (), {})()
+    r.f_cmd = np.asarray(cmd, dtype=float)
+    r.dissipated = r.alpha = r.alpha_o = r.energy = 0.0
+    return r
+
+
+@pytest.mark.parametrize(
+    ("label", "out"),
+    [
+        ("nan", _res([np.nan, 0.0, 0.0])),
+        ("inf", _res([0.0, np.inf, 0.0])),
+        ("-inf", _res([0.0, 0.0, -np.inf])),
+        ("shape", _res([1.0, 2.0])),
+        ("tuple", (1.0, 2.0, 3.0)),
+    ],
+)
+def test_a_pc_returning_garbage_ends_the_episode_blamed_on_it(label, out) -> None:
+    """Never clipped into a clean-looking result: the episode diverges, the reason names the
+    PC and the value, and the env reports it in info (the leaderboard counts a failure)."""
+    from haptic_gym.envs.haptic_wall import HapticWallEnv
+
+    env = HapticWallEnv(controller=_Broken(f"broken-{label}", out), episode_seconds=0.2)
+    env.reset(seed=0)
+    _obs, _r, terminated, _truncated, info = env.step(np.zeros(3, np.float32))
+    assert terminated and info["diverged"]
+    assert f"broken-{label}" in info["diverged_reason"]
+    assert "unusable command" in info["diverged_reason"]
+    assert np.all(np.isfinite(_obs))

@@ -129,6 +129,21 @@ def damper_inertia(loop: Any) -> np.ndarray:
     return m
 
 
+def _bad_command(pc: Any, res: Any) -> str:
+    """The divergence reason for a PC whose ``step`` returned no usable command: its name and
+    the offending value (the episode ends as a failure blamed on the PC, never clipped)."""
+    name = getattr(pc, "name", "") or type(pc).__name__
+    f = getattr(res, "f_cmd", res)
+    try:
+        shown = np.asarray(f, dtype=float).tolist()
+    except (TypeError, ValueError):
+        shown = repr(f)
+    return (
+        f"the PC {name!r} returned an unusable command {shown!r} "
+        "(expected 3 finite numbers in Dissipation.f_cmd)"
+    )
+
+
 def run_python(loop: Any, n: int) -> tuple[RunStats, str]:
     """Run ``n`` ticks of ``loop`` in Python (stops early on divergence).
 
@@ -184,6 +199,7 @@ def run_python(loop: Any, n: int) -> tuple[RunStats, str]:
     il0, il1, il2 = 1.0 / lim0, 1.0 / lim1, 1.0 / lim2
     cart = loop.port == "cartesian"
     pc_step = loop.pc.step
+    isfinite = math.isfinite
     # PCs that read the port geometry (uses_geometry): the pull direction every tick, the
     # device's own inertia once per run (it changes with the configuration, slowly)
     geo = bool(getattr(loop.pc, "uses_geometry", False))
@@ -378,7 +394,14 @@ def run_python(loop: Any, n: int) -> tuple[RunStats, str]:
             else:
                 set_geo(None)  # Cartesian port: g = f_ref, the wall force itself
         res = pc_step(fref, vv, fmax, dxa, fheld)
-        c0, c1, c2 = res.f_cmd.tolist()
+        try:
+            c0, c1, c2 = res.f_cmd.tolist()
+        except (AttributeError, TypeError, ValueError):
+            diverged = _bad_command(loop.pc, res)
+            break
+        if not (isfinite(c0) and isfinite(c1) and isfinite(c2)):
+            diverged = _bad_command(loop.pc, res)
+            break
         dissipated += res.dissipated
         # 8. torque
         if cart:
