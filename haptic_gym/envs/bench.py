@@ -15,14 +15,10 @@ import mujoco
 
 from haptic_gym.device.model import DeltaDevice
 from haptic_gym.loop import DEFAULT_INTEGRATOR, DEFAULT_SUBSTEPS, LOOP_RATE, TS, HapticLoop
-from haptic_gym.passivity import BUILTIN
 from haptic_gym.world.hand import HandImpedance
 from haptic_gym.world.wall import Wall
 
-__all__ = ["CLOSED_FORM", "bench_env", "drop_table", "drop_test"]
-
-#: The closed-form (non-QP) controllers the benchmark times.
-CLOSED_FORM = tuple(n for n in BUILTIN if n not in ("none", "qp"))
+__all__ = ["bench_env", "drop_table", "drop_test"]
 
 
 def drop_test(

@@ -160,9 +160,8 @@ class HapticLoop:
         dev.set_wall_height(self.wall.height)
         dev.set_hand(self.hand)
         self._compiled = None
-        self._damper_inertia = None
-        self._kspec = None  # (pc, haptic_gym.passivity.kernels.kernel_spec(pc)), see run()
-        self._geo_for = None  # the damper inertia the Python tick last handed the PC
+        self._damper_inertia = None  # (encoder angles, inertia) of loop.tick.damper_inertia
+        self._drop_pc_caches()
         self._warn_view = None
 
     def __getstate__(self) -> dict:
@@ -174,6 +173,11 @@ class HapticLoop:
     def set_controller(self, controller) -> None:
         """Swap the PC (takes effect at the next tick; call :meth:`reset` for a clean start)."""
         self.pc = controller
+        self._drop_pc_caches()
+
+    def _drop_pc_caches(self) -> None:
+        """Forget what was derived from the PC object: its kernel spec (built once per PC, see
+        :meth:`_kernel_spec`) and the damper inertia either tick last handed it."""
         self._kspec = None
         self._geo_for = None
 
@@ -219,9 +223,8 @@ class HapticLoop:
         self._pending = [[0.0, 0.0, 0.0] for _ in range(o.delay_ticks)]
         self._pending_i = 0
         self._tau_amp = (0.0, 0.0, 0.0)  # amplifier output at the end of the last tick (N·m)
-        self._damper_inertia = None  # (encoder angles, inertia) of loop.tick.damper_inertia
-        self._kspec = None
-        self._geo_for = None
+        self._damper_inertia = None
+        self._drop_pc_caches()
         r = fk_jac(qe[0], qe[1], qe[2], dev.kin.consts)
         self._x_prev = (r[0], r[1], r[2])
         self._f_held_cart = (0.0, 0.0, 0.0)
@@ -254,16 +257,6 @@ class HapticLoop:
     def encoder_angles(self) -> tuple[float, float, float]:
         """The actuated joint angles as the encoders last read them (rad)."""
         return self._q_enc
-
-    @property
-    def velocity_estimate(self) -> tuple[float, float, float]:
-        """The loop's last joint-velocity estimate (rad/s)."""
-        return self._vel
-
-    @property
-    def tau_held(self) -> tuple[float, float, float]:
-        """The joint torques applied over the last tick (N·m)."""
-        return self._tau_held
 
     def set_target_velocity(self, v: tuple[float, float, float]) -> None:
         """Hand-target velocity (m/s) held until the next call; moves the target every tick."""
@@ -322,7 +315,7 @@ class HapticLoop:
             return "python"
         from haptic_gym.loop import kernel
 
-        if kernel.AVAILABLE and kernel.supports(self.pc):
+        if kernel.AVAILABLE and self._kernel_spec(kernel) is not None:
             return "compiled"
         if self.tick_mode == "compiled":
             raise ValueError(
@@ -337,20 +330,10 @@ class HapticLoop:
         pc = self.pc
         cached = self._kspec
         if cached is None or cached[0] is not pc:
-            spec = kernel.kernel_spec(pc)
-            self._kspec = (pc, spec)
-            return spec
-        spec = cached[1]
-        if spec is not None:
-            state = spec[2]
-            state[0] = pc.observer.energy
-            if pc._held is None:
-                state[1] = pc._h0
-                state[2] = pc._h1
-                state[3] = pc._h2
-            else:  # the last tick had another dimension: nothing held in 3-D
-                state[1] = state[2] = state[3] = 0.0
-        return spec
+            self._kspec = (pc, kernel.kernel_spec(pc))
+        elif cached[1] is not None:
+            kernel.read_state(pc, cached[1][2])
+        return self._kspec[1]
 
     def run(self, n: int) -> RunStats:
         """Run ``n`` ticks (stops early on divergence) and return what they did."""

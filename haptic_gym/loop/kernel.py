@@ -139,6 +139,7 @@ else:  # pragma: no cover - the loop does not call the kernel without numba
 
 
 kernel_spec = _pck.kernel_spec
+read_state = _pck.read_state
 #: The PCs the compiled tick runs (their kernel ids).
 KERNEL_IDS = _pck.PC_IDS
 
@@ -731,7 +732,6 @@ class CompiledTick:
         self.io = np.zeros((5, 3))
         self.pc_out = np.zeros(_pck.OUT_SIZE)
         self.no_trace = np.zeros((0, 58))
-        self._geo_for: tuple[int, int] | None = None  # (inertia, params) handed over last run
         self.m_addr = dev.model._address
         self.d_addr = dev.data._address
 
@@ -752,11 +752,11 @@ class CompiledTick:
             from haptic_gym.loop.tick import damper_inertia
 
             m = damper_inertia(loop)
-            if self._geo_for != (id(m), id(pc_params)):  # else both hold it already
+            if loop._geo_for is not m:  # else the PC holds it already (either tick gave it)
                 pc.set_geometry(None, m)
-                if not _pck.geometry_into(pc, pc_params):  # pragma: no cover - a 3x3 inertia
-                    raise RuntimeError("the port inertia is not 3x3")
-                self._geo_for = (id(m), id(pc_params))
+                loop._geo_for = m
+            if not _pck.geometry_into(pc, pc_params):  # pragma: no cover - a 3x3 inertia
+                raise RuntimeError("the port inertia is not 3x3")
         # one assignment for the carried state (S_P .. S_PEN are consecutive)
         st[S_P : S_PEN + 1] = (
             *loop._q_true,

@@ -1127,10 +1127,25 @@ def kernel_spec(pc: object, dx_from_v: bool = False) -> tuple[int, np.ndarray, n
     if not geometry_into(pc, params):
         return None
     state = np.zeros(STATE_SIZE)
-    state[0] = obs.energy
-    if pc._held is None:  # else the last tick had another dimension: nothing held in 3-D
-        state[1:4] = (pc._h0, pc._h1, pc._h2)
+    read_state(pc, state)
     return pc_id, params, state
+
+
+def read_state(pc: PassivityController, state: np.ndarray) -> None:
+    """Copy the Python PC's observer energy and held command into a kernel ``state`` (in place):
+    what :func:`kernel_spec` starts from, and what a caller keeping its spec refreshes per run.
+
+    Args:
+        pc: The PC the state belongs to.
+        state: float64[:data:`STATE_SIZE`] ``[energy, f_held (3)]``.
+    """
+    state[0] = pc.observer.energy
+    if pc._held is None:
+        state[1] = pc._h0
+        state[2] = pc._h1
+        state[3] = pc._h2
+    else:  # the last tick had another dimension: nothing held in 3-D
+        state[1] = state[2] = state[3] = 0.0
 
 
 def geometry_into(pc: PassivityController, params: np.ndarray) -> bool:
