@@ -152,3 +152,29 @@ def test_plugin_runs_through_the_python_tick() -> None:
     assert_same(tr, ref, rtol=1e-12, atol=1e-12)
     with pytest.raises(ValueError, match="has no compiled kernel"):
         HapticLoop(MyBox(ts=2e-4), tick="compiled").run(1)
+
+
+def test_a_changed_pc_kernel_drops_the_ticks_stale_machine_code(tmp_path):
+    """numba keys _run's cache on loop/kernel.py alone; the stamp of its dependencies' digest
+    (the PC kernels, the kinematics) beside the cache empties it when they change."""
+    from haptic_gym.loop import kernel as lk
+
+    class FakeCache:
+        cache_path = str(tmp_path / "cache")
+        flushed = 0
+
+        def flush(self):
+            self.flushed += 1
+
+    class FakeDispatcher:
+        _cache = FakeCache()
+
+    d = FakeDispatcher()
+    assert lk.refresh_stale_cache(d) is True  # no stamp yet
+    stamp = tmp_path / "cache" / lk.DEPENDENCY_STAMP
+    assert stamp.read_text() == lk.dependency_digest()
+    assert lk.refresh_stale_cache(d) is False  # same sources: the cache is kept
+    assert d._cache.flushed == 1
+    stamp.write_text("digest of older sources")
+    assert lk.refresh_stale_cache(d) is True
+    assert d._cache.flushed == 2 and stamp.read_text() == lk.dependency_digest()

@@ -45,8 +45,9 @@ def geometric_ticks(draw, n=None, max_n=7):
 @given(tick=geometric_ticks())
 def test_box_no_pull_energy_balance_and_damper_bound(tick):
     """Exact box; g·c >= min(0, g·f); dissipated = -Ts·d·v; the damping force, held one tick on
-    the inertia alone, does not raise its kinetic energy (Ts·dᵀM⁻¹d <= -2 d·v), and stage 1's
-    damping is within 2m/Ts for m = fᵀf/fᵀM⁻¹f, the inertia along f."""
+    the inertia alone, does not reverse the motion it damps (Ts·dᵀM⁻¹d <= -d·v, i.e.
+    d·(v + Ts M⁻¹d) <= 0), and stage 1's damping is within m/Ts for m = fᵀf/fᵀM⁻¹f, the inertia
+    along f."""
     f, v, e, m, g, inertia = tick
     r = pc_with(g, inertia).dissipate(f, v, e, m)
     c = r.f_cmd
@@ -63,15 +64,15 @@ def test_box_no_pull_energy_balance_and_damper_bound(tick):
     assert r.alpha >= 0.0 and r.alpha_o >= 0.0
     minv = np.linalg.inv(inertia)
     ke = TS * float(d @ minv @ d)
-    work = -2.0 * float(d @ v)
+    work = -float(d @ v)
     # d = c - f is known to rounding of |f| and |c|, not of |d|: bound the effect of that
     ulp = 1e-14 * (float(np.linalg.norm(f)) + float(np.linalg.norm(c)))
-    slope = 2.0 * TS * float(np.linalg.norm(minv @ d)) + 2.0 * float(np.linalg.norm(v))
+    slope = 2.0 * TS * float(np.linalg.norm(minv @ d)) + float(np.linalg.norm(v))
     assert ke <= work + 1e-9 * ke + ulp * slope + 1e-300
     ff = float(f @ f)
     if r.alpha > 0.0:
         m_f = ff / float(f @ minv @ f)
-        assert r.alpha <= 2.0 * m_f / TS * (1 + 1e-9)
+        assert r.alpha <= m_f / TS * (1 + 1e-9)
 
 
 @given(tick=geometric_ticks(max_n=5))
@@ -213,19 +214,79 @@ def test_hand_example_no_pull_in_the_wall_frame():
     assert float(f_wall @ np.linalg.solve(jac.T, b.f_cmd)) == pytest.approx(-1.0)
 
 
-def test_hand_example_sampled_damper_bound_from_the_inertia():
+def test_hand_example_no_reversal_damper_bound_from_the_inertia():
     """1-D, f_ref = 0, v = 1 rad/s, τ_max = 100 N·m, demand 1 J, inertia 4e-3 kg·m²:
-    α <= 2m/Ts = 2·4e-3/2e-4 = 40 N·m·s/rad, so τ = -40 N·m and Ts·40·1 = 8e-3 J; one tick of
-    it on the inertia alone takes v to 1 - Ts·40/4e-3 = -1 rad/s (the bound: reversal, no
-    growth). With a 2x2 inertia [[4, 2], [2, 4]]e-3 and v = (1, 0) the damper along e_0 feels
-    m = 1/(M⁻¹)_00 = 3e-3 (not M_00 = 4e-3): α = 2·3e-3/Ts = 30, 6e-3 J."""
+    α <= m/Ts = 4e-3/2e-4 = 20 N·m·s/rad, so τ = -20 N·m and Ts·20·1 = 4e-3 J; one tick of it
+    on the inertia alone takes v to 1 - Ts·20/4e-3 = 0 rad/s (the bound: stopped, not
+    reversed; Colgate's 2m/Ts = 40 would take it to -1 rad/s, the sign flip every tick a PC at
+    that cap chatters with). With a 2x2 inertia [[4, 2], [2, 4]]e-3 and v = (1, 0) the damper
+    along e_0 feels m = 1/(M⁻¹)_00 = 3e-3 (not M_00 = 4e-3): α = 3e-3/Ts = 15, 3e-3 J."""
     r = pc_with(None, 4e-3).dissipate(np.zeros(1), np.ones(1), -1.0, np.array([100.0]))
-    assert r.f_cmd[0] == pytest.approx(-40.0, rel=1e-12)
-    assert r.dissipated == pytest.approx(8e-3, rel=1e-12)
+    assert r.f_cmd[0] == pytest.approx(-20.0, rel=1e-12)
+    assert r.dissipated == pytest.approx(4e-3, rel=1e-12)
+    assert 1.0 + TS * r.f_cmd[0] / 4e-3 == pytest.approx(0.0, abs=1e-12)
     inertia = np.array([[4e-3, 2e-3], [2e-3, 4e-3]])
     r = pc_with(None, inertia).dissipate(np.zeros(2), np.array([1.0, 0.0]), -1.0, np.full(2, 1e3))
-    np.testing.assert_allclose(r.f_cmd, [-30.0, 0.0], rtol=1e-12, atol=1e-9)
-    assert r.dissipated == pytest.approx(6e-3, rel=1e-12)
+    np.testing.assert_allclose(r.f_cmd, [-15.0, 0.0], rtol=1e-12, atol=1e-9)
+    assert r.dissipated == pytest.approx(3e-3, rel=1e-12)
+
+
+def test_hand_example_the_reservoir_drains_over_the_horizon():
+    """1-D, f_ref = 1 N·m, v = 1 rad/s held (the wall pushes the handle out: 1 W of outflow),
+    a large box and inertia, E_0 = 1e-3 J, horizon 2e-3 s (N = 10 ticks). The demand
+    Ts·f·v - E/N = 2e-4 - 1e-4 makes Ts·c·v = E/N: the energy falls by exactly a tenth per tick
+    and the command c_k = E_k/(N·Ts·v) = 0.5·0.9^k N·m fades over ten-odd ticks; its largest
+    step is the first one, 0.5 N·m. Without a horizon the command stays at 1 N·m for six ticks
+    (nothing held on the first; E: 1e-3 → 0), then drops to 0 in one tick: a step of the whole
+    force."""
+    f, v, m = np.ones(1), np.ones(1), np.array([1e3])
+    pc = make_controller(NAME, ts=TS)
+    pc.set_geometry(None, 1.0)
+    plain = make_controller(NAME, ts=TS, horizon=None)
+    plain.set_geometry(None, 1.0)
+    pc.reset(1e-3)
+    plain.reset(1e-3)
+    cmds, plain_cmds, energies = [], [], []
+    for _ in range(30):
+        r = pc.step(f, v, m)
+        cmds.append(float(r.f_cmd[0]))
+        energies.append(r.energy)
+        plain_cmds.append(float(plain.step(f, v, m).f_cmd[0]))
+    e = np.array(energies)
+    np.testing.assert_allclose(e[1:] / e[:-1], 0.9, rtol=1e-9)
+    np.testing.assert_allclose(cmds, 0.5 * 0.9 ** np.arange(30), rtol=1e-9)
+    assert max(abs(np.diff([1.0, *cmds]))) == pytest.approx(0.5, rel=1e-9)
+    np.testing.assert_allclose(plain_cmds[:6], 1.0, rtol=1e-12)
+    assert plain_cmds[6] == pytest.approx(0.0, abs=1e-9)  # the whole force in one tick
+
+
+@given(
+    e=st.floats(-1.0, 1.0),
+    fv=st.floats(-10.0, 10.0),
+    horizon=st.floats(TS, 1.0),
+)
+def test_demand_is_the_horizons_and_never_below_the_plain_one(e, fv, horizon):
+    """demand_energy: -D with D = Ts·max(0, f·v) - E·Ts/H (E > 0) or - E (E <= 0). It never asks
+    for less than the plain -E once E < 0, asks for nothing while the predicted outflow stays
+    within E·Ts/H, and is the plain energy for horizon=None and for every other PC."""
+    f, v = np.array([fv, 0.0, 0.0]), np.array([1.0, 0.0, 0.0])
+    pc = make_controller(NAME, ts=TS, horizon=horizon)
+    out = max(0.0, TS * fv)
+    expect = (e * TS / horizon if e > 0.0 else e) - out
+    tol = 1e-15 * (abs(e) + out)  # e·(Ts/H) against (e·Ts)/H: rounding only
+    assert pc.demand_energy(e, f, v) == pytest.approx(expect, rel=1e-12, abs=tol)
+    if e < 0.0:
+        assert pc.demand_energy(e, f, v) <= e
+    if e > 0.0 and out <= e * TS / horizon:
+        assert pc.demand_energy(e, f, v) >= 0.0
+    assert make_controller(NAME, ts=TS, horizon=None).demand_energy(e, f, v) == e
+    assert make_controller("prioritized-box", ts=TS).demand_energy(e, f, v) == e
+
+
+@pytest.mark.parametrize("bad", [0.0, 1e-5, -1.0, float("nan"), float("inf"), True, "2e-3"])
+def test_horizon_is_checked(bad):
+    with pytest.raises(ValueError, match="horizon must be a finite number of seconds >= ts"):
+        make_controller(NAME, ts=TS, horizon=bad)
 
 
 # ---------------------------------------------------------------- the hook itself
@@ -260,7 +321,8 @@ def test_set_geometry_copies_into_kept_buffers_and_keeps_the_inertia_when_omitte
 
 
 def test_step_reads_the_geometry_as_dissipate_does():
-    """step() with the geometry set equals the observer followed by dissipate()."""
+    """step() with the geometry set equals the observer, then the horizon's demand
+    (demand_energy), then dissipate()."""
     rng = np.random.default_rng(5)
     for n in (2, 3, 4):
         pc, ref = make_controller(NAME, ts=TS), make_controller(NAME, ts=TS)
@@ -275,7 +337,7 @@ def test_step_reads_the_geometry_as_dissipate_does():
             ref.set_geometry(g, inertia)
             r = pc.step(f, v, m)
             energy -= TS * float(held @ v)
-            expect = ref.dissipate(f, v, energy, m)
+            expect = ref.dissipate(f, v, ref.demand_energy(energy, f, v), m)
             np.testing.assert_allclose(r.f_cmd, expect.f_cmd, rtol=0, atol=1e-12)
             assert r.energy == pytest.approx(energy, rel=1e-12, abs=1e-15)
             energy = r.energy

@@ -37,8 +37,11 @@ this file, or under ``NUMBA_CACHE_DIR``), so later processes load it in about a 
 from __future__ import annotations
 
 import ctypes
+import hashlib
 import math
 import os
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -739,6 +742,60 @@ def _tick_loop(
 
 _inv3 = numba.njit(cache=True, inline="always")(_kin.inv3) if AVAILABLE else _kin.inv3
 _run = _njit(_tick_loop)
+
+#: The files whose code ``_run`` compiles in (the PC kernels, the kinematics) besides this one.
+_DEPENDENCIES = (_pck.__file__, _kin.__file__)
+#: Name of the stamp file, next to ``_run``'s numba cache, holding the dependencies' digest.
+DEPENDENCY_STAMP = "haptic_gym_loop_kernel.deps"
+
+
+def dependency_digest() -> str:
+    """SHA-256 of the source files ``_run`` compiles in besides this one (hex)."""
+    h = hashlib.sha256()
+    for path in _DEPENDENCIES:
+        h.update(Path(path).read_bytes())
+    return h.hexdigest()
+
+
+def refresh_stale_cache(dispatcher: Any = None) -> bool:
+    """Drop ``_run``'s on-disk machine code when a file it compiles in has changed.
+
+    numba keys a function's cache on its own file's time stamp and size only: a change in
+    ``passivity/kernels.py`` or ``device/kinematics.py`` (a ``git pull``, an edit) would
+    otherwise leave this file's cached tick running the old PC code. The digest of those files
+    is kept in :data:`DEPENDENCY_STAMP` beside the cache; when it differs, the cache index is
+    emptied (the next call compiles again, 10-20 s, and saves) and the stamp rewritten. A cache
+    folder that cannot be written is left alone (numba then does not save there either).
+
+    Args:
+        dispatcher: The cached dispatcher (default ``_run``).
+
+    Returns:
+        True when a stale cache was dropped.
+    """
+    disp = _run if dispatcher is None else dispatcher
+    cache = getattr(disp, "_cache", None)
+    folder = getattr(cache, "cache_path", None)
+    if not folder:
+        return False
+    stamp = Path(folder) / DEPENDENCY_STAMP
+    digest = dependency_digest()
+    try:
+        if stamp.read_text() == digest:
+            return False
+    except OSError:
+        pass  # no stamp yet: a cache from before the stamp, or none
+    try:
+        Path(folder).mkdir(parents=True, exist_ok=True)
+        cache.flush()
+        stamp.write_text(digest)
+    except OSError:
+        return False
+    return True
+
+
+if AVAILABLE:
+    refresh_stale_cache()
 
 
 class CompiledTick:

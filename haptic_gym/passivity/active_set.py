@@ -19,16 +19,20 @@ _INF = math.inf
 #: |g|) no longer constrains the free axes: a move along them changes ``g·c`` by rounding only.
 FREE_PULL_EPS = 1e-30
 
+#: Default ``horizon`` of :class:`PrioritizedActiveSet` (s): the observer's reservoir drains over
+#: about 10 ticks at 5 kHz instead of in one (the torque jump of a PC that waits for ``E < 0``).
+DEFAULT_HORIZON = 2e-3
+
 
 def damper_room(q: float, p: float, r: float, s: float, uu: float, ts: float) -> float:
-    """Largest ``α >= 0`` keeping ``Ts·dᵀM⁻¹d <= 2·(-v·d)`` after ``d ← d - α u``.
+    """Largest ``α >= 0`` keeping ``Ts·dᵀM⁻¹d <= -v·d`` after ``d ← d - α u``.
 
     With ``q = dᵀM⁻¹d``, ``p = -v·d`` (>= 0), ``r = dᵀM⁻¹u``, ``s = uᵀM⁻¹u`` and
-    ``uu = v·u = uᵀu``, the condition is ``Ts s α² - 2 (Ts r + uu) α + (Ts q - 2 p) <= 0``; its
-    larger root, written without cancellation. ``h = Ts q - 2 p <= 0`` holds before the move.
+    ``uu = v·u = uᵀu``, the condition is ``Ts s α² - 2 (Ts r + uu/2) α + (Ts q - p) <= 0``; its
+    larger root, written without cancellation. ``h = Ts q - p <= 0`` holds before the move.
     """
-    b = ts * r + uu
-    h = ts * q - 2.0 * p
+    b = ts * r + 0.5 * uu
+    h = ts * q - p
     if h > 0.0:  # rounding of a bound met exactly: no room
         h = 0.0
     root = math.sqrt(b * b - ts * s * h)
@@ -48,20 +52,24 @@ class PrioritizedActiveSet(PassivityController):
     * the box ``|c_i| <= m_i`` (given a feasible reference ``|f_i| <= m_i``);
     * no pull: ``g·c >= min(0, g·f)`` (so ``g·c >= 0`` whenever ``g·f >= 0``, and a reference
       that already pulls is never made to pull more);
-    * the sampled-damper bound on the whole damping force:
-      ``Ts·dᵀM⁻¹d <= 2·(-d·v)``, i.e. ``d``, held for one tick on the inertia alone, does not
-      raise its kinetic energy (``(v + Ts M⁻¹d)ᵀM(v + Ts M⁻¹d) <= vᵀMv``). For a damper along one
-      direction ``u``, ``d = -α u``, this is Colgate & Schenkel's ``α <= 2 m_u/Ts`` with
+    * the no-reversal damper bound on the whole damping force, ``Ts·dᵀM⁻¹d <= -d·v``. With
+      ``v' = v + Ts M⁻¹d`` the velocity ``d``, held for one tick on the inertia alone, leaves,
+      it reads ``d·v' <= 0``: at the end of the tick the damping still opposes the motion (it
+      has slowed it, not reversed it), and the kinetic energy falls monotonically over the
+      tick. For a damper along one direction ``u``, ``d = -α u``, it is ``α <= m_u/Ts`` with
       ``m_u = uᵀu / uᵀM⁻¹u`` the inertia the damper feels along ``u`` (for a non-diagonal
-      ``M`` this is at most ``uᵀMu/uᵀu``, and at least the smallest eigenvalue of ``M``). Each
-      stage's damping obeys its own bound as well (``α_k <= 2 m_k/Ts``).
+      ``M`` this is at most ``uᵀMu/uᵀu``, and at least the smallest eigenvalue of ``M``): half
+      of Colgate & Schenkel's sampled-damper bound ``2 m_u/Ts``, which only keeps the kinetic
+      energy from growing and at which the damped velocity flips sign every tick (the chatter
+      a PC at its cap shows). Each stage's damping obeys its own bound as well
+      (``α_k <= m_k/Ts``).
 
     Derivation. *Stage 1* (along ``f``, the paper's priority), ``p = f·v/fᵀf``:
     ``d = -α p f``, ``c = (1 - α p) f``, dissipating ``Ts α p² fᵀf``. For ``p > 0`` the
     command shrinks: ``α <= 1/p`` keeps ``c = s f`` with ``s >= 0``, hence in the box and with
     ``g·c = s g·f`` of the sign of ``g·f``. For ``p < 0`` it grows by ``1 + α|p|``: the ratio
     test ``α <= min_i (m_i/|f_i| - 1)/|p|`` keeps the box, and ``α = 0`` if ``g·f < 0`` (it
-    would pull more). The damper bound reads ``α <= 2 fᵀf / (Ts fᵀM⁻¹f)``.
+    would pull more). The damper bound reads ``α <= fᵀf / (Ts fᵀM⁻¹f)``.
 
     *Stage 2* (the residual), a walk over the box's active set. With ``S`` the axes already at
     a bound and ``F`` the free ones, ``u`` is the orthogonal projection of ``v`` onto
@@ -69,9 +77,9 @@ class PrioritizedActiveSet(PassivityController):
     changes no saturated axis, leaves ``g·c`` as stage 1 left it (``g·u = 0``) and dissipates
     ``Ts α v·u = Ts α uᵀu`` (``u`` is a projection of ``v``). ``α`` is the smallest of: the
     residual demand ``D/(Ts uᵀu)``; the box ratio test on the free axes,
-    ``(m_i + sign(u_i) c_i)/|u_i|``; this direction's damper bound ``2 uᵀu/(Ts uᵀM⁻¹u)``; and
+    ``(m_i + sign(u_i) c_i)/|u_i|``; this direction's damper bound ``uᵀu/(Ts uᵀM⁻¹u)``; and
     the room left in the whole-force bound, the larger root of
-    ``Ts s α² - 2 (Ts r + uᵀu) α + (Ts q - 2 P) <= 0`` (``q = dᵀM⁻¹d``, ``P = -v·d``,
+    ``Ts s α² - 2 (Ts r + uᵀu/2) α + (Ts q - P) <= 0`` (``q = dᵀM⁻¹d``, ``P = -v·d``,
     ``r = dᵀM⁻¹u``, ``s = uᵀM⁻¹u``; :func:`damper_room`). If the box test bound, that axis
     joins ``S`` and the walk goes on along the new projection. For ``g = f`` its first step is
     ``prioritized-box``'s second stage; the next ones keep dissipating on the axes that still
@@ -91,7 +99,19 @@ class PrioritizedActiveSet(PassivityController):
 
     Why the whole-force bound: the stages' directions are orthogonal in port coordinates but
     coupled through ``M``, and successive walk directions can be nearly parallel, so per-stage
-    caps alone can add up to a damping well above ``2m/Ts`` along one direction.
+    caps alone can add up to a damping well above ``m/Ts`` along one direction.
+
+    *The demand* (what :meth:`step` hands the walk; :meth:`dissipate` takes ``D = -E`` as
+    given). A PC that waits for ``E < 0`` pays a reservoir that runs dry during a fast outward
+    motion all at once: the whole force drops to zero in one tick and comes back the next,
+    the torque jump every TDPA PC shows. With a ``horizon`` ``H`` (s), ``N = H/Ts`` ticks,
+    ``step`` asks instead for the demand that keeps the next tick's energy, predicted with
+    this tick's reference, at or above ``(1 - 1/N)·E`` when ``E > 0`` and at zero when
+    ``E <= 0``: ``D = Ts·max(0, f·v) - E/N`` for ``E > 0``, ``D = Ts·max(0, f·v) - E`` for
+    ``E <= 0`` (acting only when ``D > 0``). The reservoir then drains at most geometrically,
+    over about ``N`` ticks, and the force fades with it. The demand is never below the plain
+    one (``-E`` when ``E < 0``): the extra is dissipated early, never owed. Only the predicted
+    outflow counts (``max(0, ·)``): a motion into the wall is not counted on to pay.
 
     ``alpha`` is stage 1's damping, ``alpha_o`` that of the walk's first step that moves (the
     paper's ``α_o``).
@@ -102,18 +122,44 @@ class PrioritizedActiveSet(PassivityController):
             3.3e-3 kg·m² joint inertia, so the fallback cap is on the safe side there.
         ts: Sample time (s).
         observer: Observer form.
+        horizon: ``H`` (s), at least ``ts``: the reservoir drains over about ``H/ts`` ticks;
+            default 2e-3 s (10 ticks at 5 kHz). ``None``: the plain demand ``D = -E``, acting
+            only when ``E < 0``, as the other PCs.
+
+    Raises:
+        ValueError: for a ``horizon`` that is not a finite number of seconds >= ``ts``.
     """
 
     name = "prioritized-active-set"
     summary = (
         "ours: prioritized along f_ref, then an exact active-set walk on the box; no pull "
-        "along the port's g; whole-force damper bound from the inertia"
+        "along the port's g; no-reversal damper bound from the inertia; the reservoir drains "
+        "over a horizon, not in one tick"
     )
     uses_geometry = True
 
-    def __init__(self, mass: float = 2e-3, ts: float = 2e-4, observer: str = "displacement"):
+    def __init__(
+        self,
+        mass: float = 2e-3,
+        ts: float = 2e-4,
+        observer: str = "displacement",
+        horizon: float | None = DEFAULT_HORIZON,
+    ):
         super().__init__(ts=ts, observer=observer)
         self.mass, _ = sampled_damper_cap(mass, self.ts)
+        if horizon is not None:
+            if (
+                isinstance(horizon, (bool, np.bool_))
+                or not isinstance(horizon, (int, float))
+                or not math.isfinite(horizon)
+                or horizon < self.ts
+            ):
+                raise ValueError(
+                    f"horizon must be a finite number of seconds >= ts = {self.ts:g} s, or "
+                    f"None, got {horizon!r}"
+                )
+            self._drain = self.ts / float(horizon)
+        self.horizon = None if horizon is None else float(horizon)
         self._geometry_changed(True)
 
     # ------------------------------------------------------------------ geometry
@@ -219,7 +265,7 @@ class PrioritizedActiveSet(PassivityController):
                     + w22 * f2 * f2
                     + 2.0 * (w01 * f0 * f1 + w02 * f0 * f2 + w12 * f1 * f2)
                 )
-                t = 2.0 * ff / (ts * fw)
+                t = ff / (ts * fw)
                 if a > t:
                     a = t
                 if p > 0.0:
@@ -292,12 +338,12 @@ class PrioritizedActiveSet(PassivityController):
             su = u0 * z0 + u1 * z1 + u2 * z2
             r = d0 * z0 + d1 * z1 + d2 * z2
             da = demand / (ts * uu)
-            t = 2.0 * uu / (ts * su)
+            t = uu / (ts * su)
             if da > t:
                 da = t
             # room left in the whole-force bound (damper_room), only when da would break it
-            b = ts * r + uu
-            h = ts * qd - 2.0 * pd
+            b = ts * r + 0.5 * uu
+            h = ts * qd - pd
             if h > 0.0:
                 h = 0.0
             if (ts * su * da - 2.0 * b) * da + h > 0.0:
@@ -400,7 +446,7 @@ class PrioritizedActiveSet(PassivityController):
             vfv = fv * p
             if vfv > VV_REST:
                 a = demand / (ts * vfv)
-                a = min(a, 2.0 * ff / (ts * float(f @ mv(f))))
+                a = min(a, ff / (ts * float(f @ mv(f))))
                 if p > 0.0:
                     a = min(a, 1.0 / p)
                 elif gg > VV_REST and gf < 0.0:
@@ -446,7 +492,7 @@ class PrioritizedActiveSet(PassivityController):
             mu = mv(u)
             su = float(u @ mu)
             da = demand / (ts * uu)
-            da = min(da, 2.0 * uu / (ts * su))
+            da = min(da, uu / (ts * su))
             r = float(d @ mu)
             da = min(da, damper_room(qd, pd, r, su, uu, ts))
             hit = -1

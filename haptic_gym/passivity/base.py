@@ -142,6 +142,9 @@ class PassivityController:
         self._pull: np.ndarray | None = None
         #: Port inertia: an (n, n) matrix, a scalar (``m·I``) or None (the PC's fallback).
         self._inertia: np.ndarray | float | None = None
+        #: ``Ts/H`` of a PC that drains its reservoir over a horizon ``H`` (:meth:`demand`);
+        #: 0.0: the plain demand ``-E``, acting only when ``E < 0``.
+        self._drain = 0.0
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
@@ -322,6 +325,26 @@ class PassivityController:
         raise NotImplementedError
 
     # ------------------------------------------------------------------ per tick
+    def demand_energy(self, energy: float, f_ref: np.ndarray, v: np.ndarray) -> float:
+        """The energy :meth:`step` hands :meth:`dissipate` this tick (J): negative to act.
+
+        ``energy`` itself for a plain PC (it acts only when the observer's energy is negative).
+        A PC with a horizon ``H`` (``_drain = Ts/H``, e.g. ``prioritized-active-set``) asks for
+        ``D = Ts·max(0, f_ref·v) - E·Ts/H`` when ``E > 0`` and ``D = Ts·max(0, f_ref·v) - E``
+        otherwise, and returns ``-D``: the next tick's energy, predicted with this tick's
+        reference, stays at or above ``(1 - Ts/H)·E`` (at or above zero once ``E <= 0``).
+
+        Args:
+            energy: The observer's energy after this tick's work (J).
+            f_ref: This tick's reference (N or N·m).
+            v: This tick's velocity (m/s or rad/s).
+        """
+        dr = self._drain
+        if not dr:
+            return float(energy)
+        out = self.ts * float(np.dot(f_ref, v))
+        return (energy * dr if energy > 0.0 else energy) - (out if out > 0.0 else 0.0)
+
     def step(
         self,
         f_ref: np.ndarray,
@@ -375,8 +398,13 @@ class PassivityController:
             return self._step_general(f_ref, v, f_max, dx, f_held)
         e = obs.energy - w
         obs.energy = e
-        if e < 0.0:
-            c0, c1, c2, diss, a, ao = self._k3(f0, f1, f2, v0, v1, v2, e, m0, m1, m2)
+        ea = e
+        dr = self._drain
+        if dr:  # demand_energy, in floats
+            out = obs.ts * (f0 * v0 + f1 * v1 + f2 * v2)
+            ea = (e * dr if e > 0.0 else e) - (out if out > 0.0 else 0.0)
+        if ea < 0.0:
+            c0, c1, c2, diss, a, ao = self._k3(f0, f1, f2, v0, v1, v2, ea, m0, m1, m2)
             if obs.power:
                 obs.energy = e + diss
         else:
@@ -426,7 +454,8 @@ class PassivityController:
                 )
             w = obs.work(f, vv, d, held)
         e = obs.charge(w)
-        res = self.dissipate(f, vv, e, m)
+        res = self.dissipate(f, vv, self.demand_energy(e, f, vv), m)
+        res.energy = e
         obs.book(res.dissipated)
         if n == 3:
             self._h0, self._h1, self._h2 = res.f_cmd.tolist()

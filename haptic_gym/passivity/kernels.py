@@ -17,8 +17,10 @@ Layouts (all float64, C-contiguous):
   displacement observer charges ``Ts·f_held·v`` as Python's ``step`` does with ``dx=None``;
   0.0: ``f_held·dx`` with the measured ``dx``), pull, g_0, g_1, g_2, w_00, w_01, w_02, w_11,
   w_12, w_22]``. ``alpha_cap`` is ``2·mass/ts`` for ``tdpa-sample-time`` and
-  ``prioritized-box-sampled``, the instance's ``alpha_cap`` for ``prioritized-box`` (inf), and
-  unused (inf) by the others. From :data:`P_PULL` (4) on, the *geometry* the PCs with
+  ``prioritized-box-sampled``, the instance's ``alpha_cap`` for ``prioritized-box`` (inf),
+  ``Ts/horizon`` for ``prioritized-active-set`` (its drain: the demand of
+  ``PassivityController.demand_energy``; 0.0 for ``horizon=None``), and unused (inf) by the
+  others. From :data:`P_PULL` (4) on, the *geometry* the PCs with
   ``uses_geometry`` read (:data:`GEOMETRY_IDS`: ``qp``, ``prioritized-active-set``; the others
   ignore these slots): ``pull`` (1.0: ``g`` is the pull direction ``g_0..g_2`` at
   :data:`P_G`, port coordinates, only its direction matters; 0.0: ``g = f_ref``, Python's
@@ -586,7 +588,7 @@ def _active_set(
                 + w22 * f2 * f2
                 + 2.0 * (w01 * f0 * f1 + w02 * f0 * f2 + w12 * f1 * f2)
             )
-            t = 2.0 * ff / (ts * fw)
+            t = ff / (ts * fw)
             if a > t:
                 a = t
             if p > 0.0:
@@ -659,12 +661,12 @@ def _active_set(
         su = u0 * z0 + u1 * z1 + u2 * z2
         r = d0 * z0 + d1 * z1 + d2 * z2
         da = demand / (ts * uu)
-        t = 2.0 * uu / (ts * su)
+        t = uu / (ts * su)
         if da > t:
             da = t
         # room left in the whole-force bound (damper_room), only when da would break it
-        b = ts * r + uu
-        h = ts * qd - 2.0 * pd
+        b = ts * r + 0.5 * uu
+        h = ts * qd - pd
         if h > 0.0:
             h = 0.0
         if (ts * su * da - 2.0 * b) * da + h > 0.0:
@@ -835,8 +837,12 @@ def _step_core(
     if not _finite_inputs(f0 + f1 + f2 + v0 + v1 + v2 + w, m0, m1, m2):
         return BAD_INPUT, state, old
     e = s0 - w
-    if e < 0.0:
-        c0, c1, c2, diss, a, ao = _k3(pc_id, ts, cap, geo, f0, f1, f2, v0, v1, v2, e, m0, m1, m2)
+    ea = e
+    if pc_id == 9 and cap > 0.0:  # the horizon's demand (PassivityController.demand_energy)
+        out = ts * (f0 * v0 + f1 * v1 + f2 * v2)
+        ea = (e * cap if e > 0.0 else e) - (out if out > 0.0 else 0.0)
+    if ea < 0.0:
+        c0, c1, c2, diss, a, ao = _k3(pc_id, ts, cap, geo, f0, f1, f2, v0, v1, v2, ea, m0, m1, m2)
         e_after = e + diss if power else e
     else:
         c0, c1, c2, diss, a, ao = f0, f1, f2, 0.0, 0.0, 0.0
@@ -1128,6 +1134,8 @@ def kernel_spec(pc: object, dx_from_v: bool = False) -> tuple[int, np.ndarray, n
         cap = float(pc.alpha_max)  # type: ignore[attr-defined]
     elif pc_id in (6, 7):
         cap = float(pc.alpha_cap)  # type: ignore[attr-defined]
+    elif pc_id == 9:
+        cap = float(pc._drain)  # the horizon's Ts/H (0.0: none)
     else:
         cap = _INF
     params = np.zeros(PARAMS_SIZE)
