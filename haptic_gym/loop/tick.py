@@ -109,9 +109,9 @@ def damper_inertia(loop: Any) -> np.ndarray:
     (Hulin et al., IEEE TCST 2014, the bound issue 12 checks). The PCs size their bounds on
     ``Ts`` alone (``prioritized-active-set`` takes half of ``2m/Ts``: the no-reversal bound
     ``m/Ts``), so the loop hands them ``m·Ts/(Ts + 2T_d)``: the device's own inertia
-    (:func:`port_inertia`) scaled by the loop's known delay (:func:`loop_delay`); unscaled for ideal sensing. Kept
-    until an encoder angle moves by :data:`INERTIA_STEP` (the state decides, so both ticks
-    agree).
+    (:func:`port_inertia`) scaled by the loop's known delay (:func:`loop_delay`); unscaled for
+    ideal sensing. Kept until an encoder angle moves by :data:`INERTIA_STEP` (the state
+    decides, so both ticks agree).
     """
     ts = loop.ts
     q = loop.encoder_angles
