@@ -489,3 +489,29 @@ def test_any_json_in_the_new_suite_blocks_is_loaded_or_refused_with_a_suite_erro
         assert "\n" not in str(exc)
     else:
         assert s.entries and all(en.sensing in ("ideal", "realistic") for en in s.entries)
+
+
+def test_refined_variant_runs_finer_physics_under_its_own_records(tmp_path):
+    """--refine N: substeps × N per tick, named <name>+refine<N> and stored under that name,
+    so a refined episode never reuses (or is reused as) an unrefined one."""
+    v2 = load_suite("suite-v2")
+    r4 = v2.with_refinement(4)
+    assert r4.name == "suite-v2+refine4" and r4.record_name == "suite-v2+refine4"
+    assert r4.physics["substeps"] == 4 * v2.physics["substeps"]
+    assert r4.physics["integrator"] == v2.physics["integrator"]
+    assert v2.with_refinement(1) is v2
+    assert r4.with_sensing("ideal").record_name == "suite-v2+refine4"  # variants keep it
+    for bad in (0, 9, 2.0, True, "4"):
+        with pytest.raises(ValueError, match="refine must be an integer from 1 to 8"):
+            v2.with_refinement(bad)
+    kw = dict(suite="suite-v2", cells=["approach-hold/equal"], seeds=1, out=tmp_path, jobs=0,
+              episode_fn=FAKE, progress=False)  # fmt: skip
+    assert run_leaderboard(["tdpa"], **kw).n_run == 2
+    res = run_leaderboard(["tdpa"], refine=4, **kw)
+    assert res.n_run == 2 and res.n_reused == 0  # not the unrefined episodes
+    recs = ResultsStore(tmp_path / RESULTS_FILE).load()
+    assert sorted(r["suite"] for r in recs) == ["suite-v2"] * 2 + ["suite-v2+refine4"] * 2
+    assert run_leaderboard(["tdpa"], refine=4, **kw).n_reused == 2  # and it resumes
+    with pytest.raises(SystemExit) as exc:
+        _main(["leaderboard", "--refine", "0", "--out", str(tmp_path)])
+    assert exc.value.code == 2

@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 from haptic_gym.leaderboard.runner import DEFAULT_OUT
-from haptic_gym.leaderboard.suite import DEFAULT_SUITE, MAX_DURATION_S, SuiteError
+from haptic_gym.leaderboard.suite import DEFAULT_SUITE, MAX_DURATION_S, MAX_REFINE, SuiteError
 from haptic_gym.validation import ConfigError, arg_float, arg_int, arg_out_dir
 
 
@@ -68,6 +68,7 @@ def run_cli(args: argparse.Namespace) -> int:
             sensing=args.sensing,
             duration=args.duration,
             cells=cells,
+            refine=args.refine,
         )
     except (SuiteError, RuntimeError) as exc:
         print(f"haptic-gym leaderboard: {exc}", file=sys.stderr)
@@ -199,6 +200,14 @@ def add_leaderboard_parser(sub: argparse._SubParsersAction) -> argparse.Argument
         metavar="S",
         help=f"every episode this long, in s: whole 4 ms operator steps, at most "
         f"{MAX_DURATION_S:g} s; the suite runs as <name>+<S>s",
+    )
+    p.add_argument(
+        "--refine",
+        type=arg_int(1, MAX_REFINE),
+        metavar="N",
+        help="run on the suite's physics refined N times (substeps x N per tick, at most "
+        f"{MAX_REFINE}): the check that a ranking holds on finer physics; the suite runs as "
+        "<name>+refine<N>, stored under that name",
     )
     p.add_argument(
         "--quick",

@@ -98,10 +98,11 @@ def prepare_suite(
     sensing: str | None = None,
     duration: float | None = None,
     cells: Sequence[str] | None = None,
+    refine: int | None = None,
 ) -> tuple[Suite, dict[str, str], dict[str, str]]:
-    """Load a suite, apply ``--sensing`` / ``--quick`` / ``--seeds`` / ``--duration`` /
-    ``--cells`` (in that order), drop (and report) broken entries and skip those this
-    environment cannot run.
+    """Load a suite, apply ``--refine`` / ``--sensing`` / ``--quick`` / ``--seeds`` /
+    ``--duration`` / ``--cells`` (in that order), drop (and report) broken entries and skip
+    those this environment cannot run.
 
     Returns:
         ``(suite, entry_errors, skipped)``, the last two ``{label: message}``.
@@ -112,6 +113,8 @@ def prepare_suite(
     """
     s = suite if isinstance(suite, Suite) else load_suite(suite, check_names=False)
     try:
+        if refine is not None:
+            s = s.with_refinement(refine)
         if sensing is not None:
             s = s.with_sensing(sensing)
         if quick:

@@ -120,6 +120,7 @@ def run_leaderboard(
     sensing: str | None = None,
     duration: float | None = None,
     cells: Sequence[str] | None = None,
+    refine: int | None = None,
 ) -> RunResult:
     """Run every controller over a suite, resuming from ``<out>/results.jsonl``.
 
@@ -143,6 +144,9 @@ def run_leaderboard(
         duration: Every episode this long (s); names the suite ``<name>+<duration>s``.
         cells: Only the cells any of these names or globs selects
             (:meth:`~haptic_gym.leaderboard.suite.SuiteEntry.matches`); ``<name>+cells``.
+        refine: Run on the suite's physics refined this many times
+            (:meth:`~haptic_gym.leaderboard.suite.Suite.with_refinement`);
+            ``<name>+refine<N>``, stored under that name.
 
     Returns:
         The :class:`RunResult`; ``.scores()`` scores it.
@@ -161,7 +165,7 @@ def run_leaderboard(
 
         check_ray(address)
     t0 = time.perf_counter()
-    s, entry_errors, skipped = prepare_suite(suite, seeds, quick, sensing, duration, cells)
+    s, entry_errors, skipped = prepare_suite(suite, seeds, quick, sensing, duration, cells, refine)
     names, cerr = resolve_controllers(controllers)
     runnable = [c for c in names if c not in cerr]
     plan = s.episodes(runnable)

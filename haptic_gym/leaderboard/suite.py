@@ -36,6 +36,8 @@ _ENTRY_OPTIONAL = {"note", "sensing"}
 DURATION_STEP_S = 0.004
 #: Longest episode a suite variant may ask for (s).
 MAX_DURATION_S = 3600.0
+#: Largest ``--refine`` factor (RK4×8 per tick is about 8× the default's cost).
+MAX_REFINE = 8
 
 #: Verification tolerance of a metric the suite names no tolerance for: ``|a - b| <= abs +
 #: rel * max(|a|, |b|)``.
@@ -283,6 +285,32 @@ class Suite:
             return self
         entries = tuple(replace(e, duration=float(seconds)) for e in self.entries)
         return self._variant(f"{seconds:g}s", entries)
+
+    def with_refinement(self, factor: int) -> Suite:
+        """This suite on its physics refined ``factor``× (``substeps`` × ``factor`` per 0.2 ms
+        tick, same integrator): the check that a published number holds when the physics is
+        refined (``docs/env.md``, "Converged physics"). Named ``<name>+refine<factor>`` and, unlike
+        the other variants, stored under its own name (a refined episode is another episode).
+
+        Raises:
+            ValueError: for a factor that is not an integer in 1..:data:`MAX_REFINE`.
+        """
+        if isinstance(factor, bool) or not isinstance(factor, int) or not 1 <= factor <= MAX_REFINE:
+            raise ValueError(f"refine must be an integer from 1 to {MAX_REFINE}, got {factor!r}")
+        if factor == 1:
+            return self
+        from haptic_gym.loop import DEFAULT_INTEGRATOR, DEFAULT_SUBSTEPS
+
+        phys = dict(self.physics)
+        phys.setdefault("integrator", DEFAULT_INTEGRATOR)
+        phys["substeps"] = int(phys.get("substeps", DEFAULT_SUBSTEPS)) * factor
+        suffix = f"refine{factor}"
+        return replace(
+            self,
+            name=f"{self.name}+{suffix}",
+            records_as=f"{self.record_name}+{suffix}",
+            physics=phys,
+        )
 
     def with_cells(self, patterns: Sequence[str]) -> Suite:
         """The cells that any of ``patterns`` selects (:meth:`SuiteEntry.matches`), named
