@@ -275,12 +275,15 @@ class PrioritizedActiveSet(PassivityController):
                     a = 0.0
                 else:  # amplifying f by (1 + alpha|p|): ratio test on each axis
                     q = -p
-                    if f0 != 0.0 and (1.0 + a * q) * abs(f0) > m0:
-                        a = (m0 / abs(f0) - 1.0) / q
-                    if f1 != 0.0 and (1.0 + a * q) * abs(f1) > m1:
-                        a = (m1 / abs(f1) - 1.0) / q
-                    if f2 != 0.0 and (1.0 + a * q) * abs(f2) > m2:
-                        a = (m2 / abs(f2) - 1.0) / q
+                    af = f0 if f0 > 0.0 else -f0  # abs(f0), without the call
+                    if f0 != 0.0 and (1.0 + a * q) * af > m0:
+                        a = (m0 / af - 1.0) / q
+                    af = f1 if f1 > 0.0 else -f1
+                    if f1 != 0.0 and (1.0 + a * q) * af > m1:
+                        a = (m1 / af - 1.0) / q
+                    af = f2 if f2 > 0.0 else -f2
+                    if f2 != 0.0 and (1.0 + a * q) * af > m2:
+                        a = (m2 / af - 1.0) / q
                     if a < 0.0:
                         a = 0.0
                 s = 1.0 - a * p
