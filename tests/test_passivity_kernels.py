@@ -496,6 +496,31 @@ def test_geometry_kernels_match_python_on_edge_ticks(name, kw):
     assert changed > 50, f"{name}: the pull direction changed the command on {changed} ticks only"
 
 
+def test_active_set_shortcuts_decide_as_the_plain_walk_at_any_pull_scale():
+    """``_k3`` skips the one-free-axis projection in keep mode as rounding only; the kernel
+    computes it. Pull directions with entries from 1e-170 to 1e170 (squares that underflow,
+    overflow, or leave one entry alone above FREE_PULL_EPS) and demands that saturate two
+    axes: the two decide alike."""
+    pc = make_controller("prioritized-active-set")
+    rng = np.random.default_rng(13)
+    out = np.full(K.OUT_SIZE, np.nan)
+    two_saturated = 0
+    for i in range(3000):
+        m = rng.uniform(0.5, 2.0, 3)
+        f = rng.uniform(-1.0, 1.0, 3) * m
+        v = rng.standard_normal(3) * 10.0 ** rng.uniform(-1, 1)
+        e = -(10.0 ** rng.uniform(-3, 2))
+        g = rng.standard_normal(3) * 10.0 ** rng.uniform(-170, 170, 3)
+        g[rng.random(3) < 0.2] = 0.0
+        pc.set_geometry(g, float(10.0 ** rng.uniform(-2, 1)))
+        pc_id, params, _ = K.kernel_spec(pc)
+        res = pc.dissipate(f, v, e, m)
+        assert K.pc_dissipate(pc_id, params, f, v, e, m, out) == K.OK
+        _assert_matches(out, res, f, m, f"tick {i}: f={f!r} v={v!r} e={e!r} m={m!r} g={g!r}")
+        two_saturated += int(np.sum(np.abs(res.f_cmd) >= m)) >= 2
+    assert two_saturated > 300, f"only {two_saturated} ticks reached one free axis"
+
+
 @pytest.mark.parametrize("observer", ["displacement", "power"])
 @pytest.mark.parametrize(
     ("name", "kw"), [("prioritized-active-set", {}), ("qp", {"geometry": True})]

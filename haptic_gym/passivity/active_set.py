@@ -410,11 +410,12 @@ class PrioritizedActiveSet(PassivityController):
             if demand <= 0.0 or nfree == 0:  # no free axis: u = 0, the walk is over
                 break
             if keep and nfree == 1:
-                # one free axis j: u = v_j - (g_j v_j / g_j²) g_j is rounding only (|u| within
-                # a few ulps of |v_j|, far below DIRECTION_EPS) whenever g_j² is projected on
-                # and stays clear of underflow and overflow; the walk then leaves g·x = 0
+                # one free axis j: when g_j is projected on, u = v_j - (g_j v_j / g_j²) g_j is
+                # rounding only and the step below would find uu <= DIRECTION_EPS·vv (or
+                # <= VV_REST): keep mode has gg > VV_REST, so g_j² > FREE_PULL_EPS·gg is a
+                # normal float, and |u| is a few ulps of |v_j| or under the underflow threshold
                 hh = g0 * g0 if fr0 else (g1 * g1 if fr1 else g2 * g2)
-                if hh > pull_eps and 1e-280 < hh < 1e280:
+                if hh > pull_eps:
                     if slack:
                         slack = keep = False
                         continue
