@@ -273,7 +273,9 @@ def test_demand_is_the_horizons_and_never_below_the_plain_one(e, fv, horizon):
     pc = make_controller(NAME, ts=TS, horizon=horizon)
     out = max(0.0, TS * fv)
     expect = (e * TS / horizon if e > 0.0 else e) - out
-    tol = 1e-15 * (abs(e) + out)  # e·(Ts/H) against (e·Ts)/H: rounding only
+    # e·(Ts/H) against (e·Ts)/H: rounding only (and a floor for subnormal energies, whose
+    # products keep few significant bits)
+    tol = 1e-15 * (abs(e) + out) + 1e-300
     assert pc.demand_energy(e, f, v) == pytest.approx(expect, rel=1e-12, abs=tol)
     if e < 0.0:
         assert pc.demand_energy(e, f, v) <= e

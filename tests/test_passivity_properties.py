@@ -128,6 +128,25 @@ def test_no_demand_no_change(name, tick, scale):
     assert r.dissipated == 0.0
 
 
+def test_qp_leaves_a_motionless_axis_alone_in_a_degenerate_no_pull():
+    """The tick hypothesis found (SLSQP beat qp by 8×): v along axis 0 only, a reference with
+    entries of 1.7e-6 and 1.2e-307 on the motionless axes, demand beyond the no-pull maximum,
+    so the only feasible commands pay it with axis 0 at -7.6e-4 and axis 1 at its limit, and
+    axis 2 (f_2 ~ 1e-307: it cannot change f·c beyond rounding) should not move. qp used to
+    blend towards an LP optimum that put axis 2 at -55 N·m (objective 1557 against 200)."""
+    f = np.array([0.0313641446820806, -1.6860303397419772e-06, -1.2262719524656811e-307])
+    v = np.array([7.086578235004787, 0.0, 0.0])
+    m = np.array([0.1, 14.143447590362767, 55.11151676054403])
+    r = PCS["qp"].dissipate(f, v, -0.6673555041790569, m)
+    target, c_lp = max_dissipation_no_pull(f, v, m, TS)
+    assert abs(c_lp[2]) < 1e-12  # the LP optimum leaves it too
+    assert r.dissipated == pytest.approx(target, rel=1e-8)
+    assert abs(r.f_cmd[2]) < 1e-12
+    assert r.f_cmd[1] == pytest.approx(-m[1], rel=1e-12)
+    # SLSQP's optimum of the same QP, from that run: 200.0380940288721 (qp had 1557.3)
+    assert float((r.f_cmd - f) @ (r.f_cmd - f)) <= 200.0380940288721 * (1 + 1e-9)
+
+
 @given(tick=ticks(max_n=4))
 def test_qp_is_the_optimum_slsqp_finds(tick):
     """The exact KKT solve is at least as close to f_ref as SLSQP's answer to the same QP."""

@@ -60,6 +60,7 @@ import numpy as np
 
 from haptic_gym.passivity import active_set as _active_set_mod
 from haptic_gym.passivity import base as _base
+from haptic_gym.passivity import qp as _qp_mod
 from haptic_gym.passivity.active_set import PrioritizedActiveSet
 from haptic_gym.passivity.base import PassivityController
 from haptic_gym.passivity.controllers import (
@@ -95,11 +96,13 @@ _VV_REST = 1e-30
 _DIRECTION_EPS = 1e-12
 _FREE_PULL_EPS = 1e-30  # active_set.FREE_PULL_EPS
 _FORCE_CEILING = 1e200
+_PULL_ROUNDING = 1e-15  # qp.PULL_ROUNDING
 if (
     _FORCE_CEILING != _base.FORCE_CEILING
     or _VV_REST != _base.VV_REST
     or _DIRECTION_EPS != _base.DIRECTION_EPS
     or _FREE_PULL_EPS != _active_set_mod.FREE_PULL_EPS
+    or _PULL_ROUNDING != _qp_mod.PULL_ROUNDING
 ):
     raise RuntimeError(
         "haptic_gym.passivity.kernels: its copies of VV_REST/DIRECTION_EPS/FREE_PULL_EPS "
@@ -328,17 +331,26 @@ def _max_dissipation_no_pull(f, v, m, g, ts, c):
     """Three-axis ``qp.max_dissipation_no_pull``: writes the maximizer into ``c``, returns J."""
     for i in range(3):
         sv = _sign(v[i])
-        c[i] = -m[i] * sv if sv != 0.0 else m[i] * _sign(g[i])
+        if sv != 0.0:
+            c[i] = -m[i] * sv
+        else:  # a motionless axis dissipates nothing: it stays at the (clipped) reference
+            x = f[i] if f[i] > -m[i] else -m[i]
+            c[i] = x if x < m[i] else m[i]
     floor = _dot3(g, f)
     if not floor < 0.0:
         floor = 0.0
-    deficit = floor - _dot3(g, c) if _dot3(g, g) > _VV_REST else 0.0
+    gg = _dot3(g, g)
+    deficit = floor - _dot3(g, c) if gg > _VV_REST else 0.0
     if deficit > 0.0:
         order = np.empty(3, dtype=np.int64)
         ratio = np.empty(3)
+        room = np.empty(3)
+        tiny = _PULL_ROUNDING * math.sqrt(gg) * math.sqrt(m[0] * m[0] + m[1] * m[1] + m[2] * m[2])
         k = 0
         for i in range(3):
-            if c[i] * g[i] < 0.0:
+            sg = _sign(g[i])
+            room[i] = m[i] - sg * c[i] if sg != 0.0 else 0.0
+            if room[i] > 0.0 and room[i] * abs(g[i]) > tiny:
                 r = abs(v[i]) / abs(g[i])
                 j = k  # insertion sort, stable: equal ratios keep index order
                 while j > 0 and ratio[j - 1] > r:
@@ -352,14 +364,14 @@ def _max_dissipation_no_pull(f, v, m, g, ts, c):
             i = order[j]
             gain_per_unit = abs(g[i])
             need = deficit / gain_per_unit
-            if need <= 2.0 * m[i]:  # this axis closes the deficit: solve g·c = floor for it
+            if need <= room[i]:  # this axis closes the deficit: solve g·c = floor for it
                 c[i] = 0.0
                 x = (floor - _dot3(g, c)) / g[i]
                 x = x if x > -m[i] else -m[i]
                 c[i] = x if x < m[i] else m[i]
                 break
-            c[i] += 2.0 * m[i] * (1.0 if g[i] > 0.0 else -1.0)
-            deficit -= 2.0 * m[i] * gain_per_unit
+            c[i] = m[i] if g[i] > 0.0 else -m[i]
+            deficit -= room[i] * gain_per_unit
     return ts * (_dot3(f, v) - _dot3(v, c))
 
 

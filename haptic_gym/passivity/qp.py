@@ -22,6 +22,12 @@ def _dot(x: list[float], y: list[float]) -> float:
     return s
 
 
+#: An axis whose whole room changes ``g·c`` by less than this share of ``|g|·|m|`` is not moved to
+#: close a pull deficit (:func:`max_dissipation_no_pull`): ``g·c`` is known to about 1e-16 of
+#: that scale, so such a move buys rounding only.
+PULL_ROUNDING = 1e-15
+
+
 def max_dissipation_no_pull(
     f: np.ndarray, v: np.ndarray, m: np.ndarray, ts: float, g: np.ndarray | None = None
 ) -> tuple[float, np.ndarray]:
@@ -31,9 +37,13 @@ def max_dissipation_no_pull(
     ``f·c >= 0``): ``g·c >= 0`` whenever ``g·f >= 0``, and a reference that already pulls along
     ``g`` is not made to pull more. The LP ``max -Ts (c - f)·v`` over ``|c_i| <= m_i`` and that
     constraint is a fractional knapsack: start at the box corner ``c_i = -m_i sign(v_i)`` (axes
-    with ``v_i = 0`` go to ``m_i sign(g_i)``); if that pulls, buy back ``g·c`` on the axes where
-    the corner opposes ``g``, cheapest first (cost ``|v_i|`` per unit of ``|g_i|`` gained).
-    Exact; the tests check it against HiGHS.
+    with ``v_i = 0``, which dissipate nothing, stay at the reference ``clip(f_i)``); if that
+    pulls, buy back ``g·c`` on the axes that can still move towards ``m_i sign(g_i)``, cheapest
+    first (cost ``|v_i|`` per unit of ``|g_i|`` gained: the motionless axes first, for free).
+    An axis whose whole room buys less than :data:`PULL_ROUNDING` of ``|g|·|m|`` is left where it
+    is: moving it would change ``g·c`` by rounding only (a reference entry of 1e-300 against a
+    limit of 50 once sent such an axis to its limit for nothing). Exact otherwise; the tests
+    check it against HiGHS.
 
     Args:
         f: Reference (N or N·m), shape ``(n,)``.
@@ -49,25 +59,30 @@ def max_dissipation_no_pull(
     g = f if g is None else g
     fl, vl, ml, gl = f.tolist(), v.tolist(), m.tolist(), g.tolist()
     sv = np.sign(v)
-    c = np.where(sv != 0.0, -m * sv, m * np.sign(g))
+    c = np.where(sv != 0.0, -m * sv, np.clip(f, -m, m))
     cl = c.tolist()
     # a pull direction with no direction (|g| < 1e-15) cannot be pulled against
     floor = min(0.0, _dot(gl, fl))
-    deficit = floor - _dot(gl, cl) if _dot(gl, gl) > VV_REST else 0.0
+    gg = _dot(gl, gl)
+    deficit = floor - _dot(gl, cl) if gg > VV_REST else 0.0
     if deficit > 0.0:
-        # Axes where c_i opposes g_i can move by up to 2 m_i towards m_i sign(g_i).
-        movable = np.flatnonzero((c * g) < 0.0)
+        # Each axis can move towards m_i sign(g_i) by its room m_i - sign(g_i) c_i.
+        sg = np.sign(g)
+        room = np.where(sg != 0.0, m - sg * c, 0.0)
+        tiny = PULL_ROUNDING * math.sqrt(gg) * math.sqrt(_dot(ml, ml))
+        movable = np.flatnonzero((room > 0.0) & (room * np.abs(g) > tiny))
         with np.errstate(over="ignore"):
             ratio = np.abs(v[movable]) / np.abs(g[movable])
+        rl = room.tolist()
         for i in movable[np.argsort(ratio, kind="stable")].tolist():
             gain_per_unit = abs(gl[i])
             need = deficit / gain_per_unit
-            if need <= 2.0 * ml[i]:  # this axis closes the deficit: solve g·c = floor for it
+            if need <= rl[i]:  # this axis closes the deficit: solve g·c = floor for it
                 cl[i] = 0.0
                 cl[i] = min(ml[i], max(-ml[i], (floor - _dot(gl, cl)) / gl[i]))
                 break
-            cl[i] += 2.0 * ml[i] * (1.0 if gl[i] > 0.0 else -1.0)  # g_i != 0: c_i g_i < 0
-            deficit -= 2.0 * ml[i] * gain_per_unit
+            cl[i] = ml[i] if gl[i] > 0.0 else -ml[i]
+            deficit -= rl[i] * gain_per_unit
     return ts * (_dot(fl, vl) - _dot(vl, cl)), np.array(cl)
 
 
