@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from functools import partial
 
 import numpy as np
 
@@ -72,6 +74,54 @@ def _compiled_step_s(
     return best
 
 
+def _geo_loop(
+    pc: PassivityController,
+    gs: list,
+    ms: list,
+    call: Callable[..., object] | None,
+    call_args: list | None,
+) -> None:
+    """``set_geometry`` for each tick, then ``call(*call_args[k])`` when given (``step`` runs
+    from a reset PC, so every round follows the same energy sequence)."""
+    set_geometry = pc.set_geometry
+    if call is None:
+        for k in range(len(gs)):
+            set_geometry(gs[k], ms[k])
+        return
+    pc.reset()
+    for k, a in enumerate(call_args or ()):
+        set_geometry(gs[k], ms[k])
+        call(*a)
+
+
+#: Interleaved rounds of the geometry PCs' timing (:func:`_paired`).
+GEOMETRY_ROUNDS = 7
+
+
+def _paired(
+    base: Callable[[], None], both: Callable[[], None], rounds: int, reps: int
+) -> tuple[float, float]:
+    """Per-call seconds of ``base`` and of what ``both`` adds to it.
+
+    ``base`` and ``both`` each run ``reps`` calls; they alternate ``rounds`` times and the
+    added cost is the median of the per-round differences (robust to a slow stretch of a
+    shared machine, which a difference of two separately taken minima is not).
+
+    Returns:
+        ``(median seconds per call of base, median added seconds per call)``.
+    """
+    alone, added = [], []
+    for _ in range(rounds):
+        t0 = _clock()
+        base()
+        t1 = _clock()
+        both()
+        t2 = _clock()
+        alone.append((t1 - t0) / reps)
+        added.append(((t2 - t1) - (t1 - t0)) / reps)
+    return float(np.median(alone)), float(np.median(added))
+
+
 def bench_controllers(n_ticks: int = 10_000, seed: int = 0, qp_ticks: int | None = None) -> str:
     """Time every built-in controller's ``step`` and score its dissipation on a fixed input set.
 
@@ -107,50 +157,41 @@ def bench_controllers(n_ticks: int = 10_000, seed: int = 0, qp_ticks: int | None
         fm = [f_max[k] for k in range(reps)]
         gs = [pull_dir[k] for k in range(reps)]
         ms = [inertia[k] for k in range(reps)]
-        best = np.inf
-        t_geo = 0.0
-        if geometric:  # the set_geometry call alone, subtracted below
-            t_geo = np.inf
-            set_geometry = pc.set_geometry
-            for _ in range(3 if not is_qp else 1):
-                t0 = _clock()
-                for k in range(reps):
-                    set_geometry(gs[k], ms[k])
-                t_geo = min(t_geo, (_clock() - t0) / reps)
-            if not is_qp:
-                t_set = t_geo
-        for _ in range(3 if not is_qp else 1):
-            pc.reset()
-            step = pc.step
-            t0 = _clock()
-            if geometric:
-                set_geometry = pc.set_geometry
-                for k in range(reps):
-                    set_geometry(gs[k], ms[k])
-                    step(fr[k], vv[k], fm[k])
-            else:
-                for k in range(reps):
-                    step(fr[k], vv[k], fm[k])
-            best = min(best, (_clock() - t0) / reps - t_geo)
-        timings[name] = best
-        t_compiled = _compiled_step_s(
-            pc, f_ref[:reps], v[:reps], f_max[:reps], pull_dir[:reps], inertia[:reps]
-        )
-        # The float kernel alone (what a loop holding plain floats pays), 3-DoF.
-        kern = pc._k3
         args = [
             (*f_ref[k].tolist(), *v[k].tolist(), float(energy[k]), *f_max[k].tolist())
             for k in range(reps)
         ]
-        t0 = _clock()
+        kern = pc._k3
+        step = pc.step
         if geometric:
-            for k, a in enumerate(args):
-                set_geometry(gs[k], ms[k])
-                kern(*a)
+            # set_geometry (3-4 µs) is as large as the step: time it in rounds interleaved with
+            # set_geometry + step (and + the float kernel) and take the median of the
+            # per-round differences, so that a slow stretch of the machine cancels
+            geo_only = partial(_geo_loop, pc, gs, ms, None, None)
+            geo_step = partial(_geo_loop, pc, gs, ms, step, list(zip(fr, vv, fm, strict=True)))
+            geo_kernel = partial(_geo_loop, pc, gs, ms, kern, args)
+            rounds = GEOMETRY_ROUNDS if not is_qp else 1
+            t_geo, best = _paired(geo_only, geo_step, rounds, reps)
+            _, t_kernel = _paired(geo_only, geo_kernel, rounds, reps)
+            if not is_qp:
+                t_set = t_geo
         else:
+            best = np.inf
+            for _ in range(3 if not is_qp else 1):
+                pc.reset()
+                t0 = _clock()
+                for k in range(reps):
+                    step(fr[k], vv[k], fm[k])
+                best = min(best, (_clock() - t0) / reps)
+            # The float kernel alone (what a loop holding plain floats pays), 3-DoF.
+            t0 = _clock()
             for a in args:
                 kern(*a)
-        t_kernel = (_clock() - t0) / reps - t_geo
+            t_kernel = (_clock() - t0) / reps
+        timings[name] = best
+        t_compiled = _compiled_step_s(
+            pc, f_ref[:reps], v[:reps], f_max[:reps], pull_dir[:reps], inertia[:reps]
+        )
         # Quality: pure dissipate() on the fixed energies.
         share = np.zeros(n_ticks)
         out = np.zeros(n_ticks, bool)
