@@ -275,15 +275,12 @@ class PrioritizedActiveSet(PassivityController):
                     a = 0.0
                 else:  # amplifying f by (1 + alpha|p|): ratio test on each axis
                     q = -p
-                    af = f0 if f0 > 0.0 else -f0  # abs(f0), without the call
-                    if f0 != 0.0 and (1.0 + a * q) * af > m0:
-                        a = (m0 / af - 1.0) / q
-                    af = f1 if f1 > 0.0 else -f1
-                    if f1 != 0.0 and (1.0 + a * q) * af > m1:
-                        a = (m1 / af - 1.0) / q
-                    af = f2 if f2 > 0.0 else -f2
-                    if f2 != 0.0 and (1.0 + a * q) * af > m2:
-                        a = (m2 / af - 1.0) / q
+                    if f0 != 0.0 and (1.0 + a * q) * abs(f0) > m0:
+                        a = (m0 / abs(f0) - 1.0) / q
+                    if f1 != 0.0 and (1.0 + a * q) * abs(f1) > m1:
+                        a = (m1 / abs(f1) - 1.0) / q
+                    if f2 != 0.0 and (1.0 + a * q) * abs(f2) > m2:
+                        a = (m2 / abs(f2) - 1.0) / q
                     if a < 0.0:
                         a = 0.0
                 s = 1.0 - a * p
@@ -298,214 +295,19 @@ class PrioritizedActiveSet(PassivityController):
                 diss = ts * a * vfv
                 demand -= diss
         # ---- stages 2 and 3: the walk over the active set
+        floor = gf if gf < 0.0 else 0.0
+        keep = slack = gg > VV_REST
         fr0 = fr1 = fr2 = True
-        rest = 0  # walk steps left after the first (6 in all: 3 saturations, 2 switches, 1 last)
-        if demand > 0.0:
-            floor = gf if gf < 0.0 else 0.0
-            keep = slack = gg > VV_REST
-            # the whole-force bound's state: qd = dᵀM⁻¹d and pd = -v·d, kept up to date per step
-            qd = (
-                w00 * d0 * d0
-                + w11 * d1 * d1
-                + w22 * d2 * d2
-                + 2.0 * (w01 * d0 * d1 + w02 * d0 * d2 + w12 * d1 * d2)
-            )
-            pd = diss / ts
-            dvv = DIRECTION_EPS * vv  # loop invariants
-            pull_eps = FREE_PULL_EPS * gg
-            # first step, every axis free: g_F = g, and stage 3 has not begun (no landing)
-            u0 = v0
-            u1 = v1
-            u2 = v2
-            if keep and gg > pull_eps:
-                k = (g0 * u0 + g1 * u1 + g2 * u2) / gg
-                u0 -= k * g0
-                u1 -= k * g1
-                u2 -= k * g2
-                k = (g0 * u0 + g1 * u1 + g2 * u2) / gg  # twice: see _kn
-                u0 -= k * g0
-                u1 -= k * g1
-                u2 -= k * g2
-            uu = u0 * u0 + u1 * u1 + u2 * u2
-            if uu <= dvv or uu <= VV_REST:
-                if slack:
-                    slack = keep = False
-                    rest = 5
-            else:
-                z0 = w00 * u0 + w01 * u1 + w02 * u2
-                z1 = w01 * u0 + w11 * u1 + w12 * u2
-                z2 = w02 * u0 + w12 * u1 + w22 * u2
-                su = u0 * z0 + u1 * z1 + u2 * z2
-                r = d0 * z0 + d1 * z1 + d2 * z2
-                da = demand / (ts * uu)
-                tsu = ts * su
-                t = uu / tsu
-                if da > t:
-                    da = t
-                b = ts * r + 0.5 * uu
-                x = (tsu * da - 2.0 * b) * da
-                if x > 0.0:  # else x + h <= 0 for any h <= 0: the bound holds
-                    h = ts * qd - pd
-                    if h > 0.0:
-                        h = 0.0
-                    if x + h > 0.0:
-                        root = sqrt(b * b - tsu * h)
-                        if b >= 0.0:
-                            t = (b + root) / tsu
-                        else:
-                            t = -h / (root - b) if root - b > 0.0 else 0.0
-                        if da > t:
-                            da = t
-                hit = -1
-                best = _INF
-                if u0 != 0.0:
-                    best = ((m0 + c0) / u0) if u0 > 0.0 else ((m0 - c0) / -u0)
-                    hit = 0
-                if u1 != 0.0:
-                    t = ((m1 + c1) / u1) if u1 > 0.0 else ((m1 - c1) / -u1)
-                    if t < best:
-                        best = t
-                        hit = 1
-                if u2 != 0.0:
-                    t = ((m2 + c2) / u2) if u2 > 0.0 else ((m2 - c2) / -u2)
-                    if t < best:
-                        best = t
-                        hit = 2
-                if best <= da:
-                    da = best if best > 0.0 else 0.0
-                else:
-                    hit = -1
-                c0 -= da * u0
-                c1 -= da * u1
-                c2 -= da * u2
-                d0 -= da * u0
-                d1 -= da * u1
-                d2 -= da * u2
-                qd += (da * su - 2.0 * r) * da
-                pd += da * uu
-                gained = ts * da * uu
-                diss += gained
-                demand -= gained
-                ao = da
-                if hit < 0:
-                    if slack and demand > 0.0:
-                        slack = keep = False
-                        rest = 5
-                else:
-                    rest = 5
-                    if hit == 0:
-                        c0 = -m0 if u0 > 0.0 else m0
-                        d0 = c0 - f0
-                        fr0 = False
-                    elif hit == 1:
-                        c1 = -m1 if u1 > 0.0 else m1
-                        d1 = c1 - f1
-                        fr1 = False
-                    else:
-                        c2 = -m2 if u2 > 0.0 else m2
-                        d2 = c2 - f2
-                        fr2 = False
-        nfree = fr0 + fr1 + fr2
-        for _ in range(rest):
-            if demand <= 0.0 or nfree == 0:  # no free axis: u = 0, the walk is over
-                break
-            if keep and nfree == 1:
-                # one free axis j: when g_j is projected on, u = v_j - (g_j v_j / g_j²) g_j is
-                # rounding only and the step below would find uu <= DIRECTION_EPS·vv (or
-                # <= VV_REST): keep mode has gg > VV_REST, so g_j² > FREE_PULL_EPS·gg is a
-                # normal float, and |u| is a few ulps of |v_j| or under the underflow threshold
-                hh = g0 * g0 if fr0 else (g1 * g1 if fr1 else g2 * g2)
-                if hh > pull_eps:
-                    if slack:
-                        slack = keep = False
-                        continue
-                    break
-            if not keep and nfree == 1:
-                # stage 3 on the last free axis j (keep is off, so is slack): u = v_j e_j, and
-                # the sums below drop the terms of the saturated axes, exact zeros
-                if fr0:
-                    j, uj, cj, dj, mj, wjj = 0, v0, c0, d0, m0, w00
-                    z0 = w00 * v0
-                    z1 = w01 * v0
-                    z2 = w02 * v0
-                    gu = g0 * v0
-                elif fr1:
-                    j, uj, cj, dj, mj, wjj = 1, v1, c1, d1, m1, w11
-                    z0 = w01 * v1
-                    z1 = w11 * v1
-                    z2 = w12 * v1
-                    gu = g1 * v1
-                else:
-                    j, uj, cj, dj, mj, wjj = 2, v2, c2, d2, m2, w22
-                    z0 = w02 * v2
-                    z1 = w12 * v2
-                    z2 = w22 * v2
-                    gu = g2 * v2
-                uu = uj * uj
-                if uu <= dvv or uu <= VV_REST:
-                    break
-                su = uj * (wjj * uj)
-                r = d0 * z0 + d1 * z1 + d2 * z2
-                da = demand / (ts * uu)
-                tsu = ts * su
-                t = uu / tsu
-                if da > t:
-                    da = t
-                b = ts * r + 0.5 * uu
-                x = (tsu * da - 2.0 * b) * da
-                if x > 0.0:
-                    h = ts * qd - pd
-                    if h > 0.0:
-                        h = 0.0
-                    if x + h > 0.0:
-                        root = sqrt(b * b - tsu * h)
-                        if b >= 0.0:
-                            t = (b + root) / tsu
-                        else:
-                            t = -h / (root - b) if root - b > 0.0 else 0.0
-                        if da > t:
-                            da = t
-                best = ((mj + cj) / uj) if uj > 0.0 else ((mj - cj) / -uj)
-                hit = best <= da
-                if hit:
-                    da = best if best > 0.0 else 0.0
-                lands = False
-                if gg > VV_REST:
-                    room = g0 * c0 + g1 * c1 + g2 * c2 - floor
-                    if gu > 0.0 and room <= da * gu:
-                        da = room / gu if room > 0.0 else 0.0
-                        hit = False
-                        lands = True
-                qd += (da * su - 2.0 * r) * da
-                pd += da * uu
-                gained = ts * da * uu
-                diss += gained
-                demand -= gained
-                if ao == 0.0:
-                    ao = da
-                if hit:  # the axis saturates: no free axis is left
-                    cj = -mj if uj > 0.0 else mj
-                    if j == 0:
-                        c0 = cj
-                    elif j == 1:
-                        c1 = cj
-                    else:
-                        c2 = cj
-                    break
-                cj -= da * uj
-                dj -= da * uj
-                if j == 0:
-                    c0 = cj
-                    d0 = dj
-                elif j == 1:
-                    c1 = cj
-                    d1 = dj
-                else:
-                    c2 = cj
-                    d2 = dj
-                if lands:
-                    keep = True
-                    continue
+        # the whole-force bound's state: qd = dᵀM⁻¹d and pd = -v·d, kept up to date per step
+        qd = (
+            w00 * d0 * d0
+            + w11 * d1 * d1
+            + w22 * d2 * d2
+            + 2.0 * (w01 * d0 * d1 + w02 * d0 * d2 + w12 * d1 * d2)
+        )
+        pd = diss / ts
+        for _ in range(6):  # <= 3 saturations, 2 switches, 1 last step
+            if demand <= 0.0:
                 break
             u0 = v0 if fr0 else 0.0
             u1 = v1 if fr1 else 0.0
@@ -515,7 +317,7 @@ class PrioritizedActiveSet(PassivityController):
                 h1 = g1 if fr1 else 0.0
                 h2 = g2 if fr2 else 0.0
                 hh = h0 * h0 + h1 * h1 + h2 * h2
-                if hh > pull_eps:
+                if hh > FREE_PULL_EPS * gg:
                     k = (h0 * u0 + h1 * u1 + h2 * u2) / hh
                     u0 -= k * h0
                     u1 -= k * h1
@@ -525,7 +327,7 @@ class PrioritizedActiveSet(PassivityController):
                     u1 -= k * h1
                     u2 -= k * h2
             uu = u0 * u0 + u1 * u1 + u2 * u2
-            if uu <= dvv or uu <= VV_REST:
+            if uu <= DIRECTION_EPS * vv or uu <= VV_REST:
                 if slack:
                     slack = keep = False
                     continue
@@ -536,26 +338,22 @@ class PrioritizedActiveSet(PassivityController):
             su = u0 * z0 + u1 * z1 + u2 * z2
             r = d0 * z0 + d1 * z1 + d2 * z2
             da = demand / (ts * uu)
-            tsu = ts * su
-            t = uu / tsu
+            t = uu / (ts * su)
             if da > t:
                 da = t
-            # room left in the whole-force bound (damper_room), only when da would break it:
-            # (Ts s da - 2 b) da + h > 0 with h = Ts q - P <= 0, never when the first term is <= 0
+            # room left in the whole-force bound (damper_room), only when da would break it
             b = ts * r + 0.5 * uu
-            x = (tsu * da - 2.0 * b) * da
-            if x > 0.0:
-                h = ts * qd - pd
-                if h > 0.0:
-                    h = 0.0
-                if x + h > 0.0:
-                    root = sqrt(b * b - tsu * h)
-                    if b >= 0.0:
-                        t = (b + root) / tsu
-                    else:
-                        t = -h / (root - b) if root - b > 0.0 else 0.0
-                    if da > t:
-                        da = t
+            h = ts * qd - pd
+            if h > 0.0:
+                h = 0.0
+            if (ts * su * da - 2.0 * b) * da + h > 0.0:
+                root = sqrt(b * b - ts * su * h)
+                if b >= 0.0:
+                    t = (b + root) / (ts * su)
+                else:
+                    t = -h / (root - b) if root - b > 0.0 else 0.0
+                if da > t:
+                    da = t
             # box ratio test on the free axes (first minimum, as the numpy path)
             hit = -1
             best = _INF
@@ -605,7 +403,6 @@ class PrioritizedActiveSet(PassivityController):
                     slack = keep = False
                     continue
                 break
-            nfree -= 1
             if hit == 0:
                 c0 = -m0 if u0 > 0.0 else m0
                 d0 = c0 - f0

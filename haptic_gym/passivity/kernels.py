@@ -157,8 +157,7 @@ BAD_INPUT = 1
 # ====================================================================== closed forms
 # Each mirrors the ``_k3`` of its Python class line for line (same operations, same order), so
 # the two agree bit for bit; ``qp``'s Python form sums its dot products left to right as these
-# do (``qp._dot``), and ``prioritized-active-set``'s is below ``qp`` (same operations, same
-# order; its ``_k3`` also skips steps that change nothing, see ``_active_set``).
+# do (``qp._dot``), and ``prioritized-active-set``'s is below ``qp``.
 
 
 @_njit
@@ -575,14 +574,7 @@ def _qp(ts, pull, g0, g1, g2, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
 def _active_set(
     ts, pull, g0, g1, g2, w00, w01, w02, w11, w12, w22, f0, f1, f2, v0, v1, v2, e, m0, m1, m2
 ):
-    """``PrioritizedActiveSet._k3``'s walk, plainly; ``g = f`` unless ``pull``, ``w`` = M⁻¹.
-
-    The same float operations in the same order, so the two are bit-equal. ``_k3`` takes
-    CPython shortcuts that change no float and no decision: its first step written out (every
-    axis free), steps that are degenerate by construction skipped (no free axis left; one free
-    axis in keep mode, whose projection is rounding only) and the stage-3 step on the last free
-    axis without the saturated axes' zero terms. Compiled, the plain loop costs as little.
-    """
+    """``PrioritizedActiveSet._k3`` line for line; ``g = f`` unless ``pull``, ``w`` = M⁻¹."""
     if not pull:
         g0 = f0
         g1 = f1
