@@ -809,7 +809,12 @@ class CompiledTick:
     """
 
     def __init__(self, loop) -> None:
-        from haptic_gym.loop.tick import INERTIA_STEP, loop_delay, lsq_coefficients
+        from haptic_gym.loop.tick import (
+            INERTIA_STEP,
+            damper_scale,
+            lsq_coefficients,
+            sensing_constants,
+        )
         from haptic_gym.loop.trace import EXCESS_TOL, PULL_TOL
 
         self.loop = loop
@@ -830,17 +835,13 @@ class CompiledTick:
         cfg[C_RES] = o.quantum or 0.0
         ts = loop.ts
         cfg[C_FILT] = 1.0 if o.velocity == "lowpass" else 0.0
-        cfg[C_LP] = math.exp(-2.0 * math.pi * o.velocity_cutoff * ts) if cfg[C_FILT] else 0.0
         cfg[C_LSQ] = 1.0 if o.velocity == "lsq" else 0.0
-        if o.amplifier_bandwidth is not None:
-            lam = 2.0 * math.pi * o.amplifier_bandwidth * ts
-            cfg[C_AMP] = 1.0
-            cfg[C_AMP_A] = math.exp(-lam)
-            cfg[C_AMP_G] = (1.0 - cfg[C_AMP_A]) / lam
+        cfg[C_AMP] = 1.0 if o.amplifier_bandwidth is not None else 0.0
+        cfg[C_LP], cfg[C_AMP_A], cfg[C_AMP_G] = sensing_constants(o, ts)
         cfg[C_TS], cfg[C_INV_TS], cfg[C_NSUB] = ts, 1.0 / ts, loop.substeps
         cfg[C_HOME : C_HOME + 3] = dev.home
         cfg[C_IC : C_IC + 7] = dev.cached_inertia_consts()
-        cfg[C_ISCALE] = ts / (ts + 2.0 * loop_delay(loop))
+        cfg[C_ISCALE] = damper_scale(loop)
         cfg[C_ISTEP] = INERTIA_STEP
         self.cfg = cfg
         self._inertia_sync: object = None  # the loop._damper_inertia that st holds

@@ -34,7 +34,7 @@ import numpy as np
 
 from haptic_gym.device.slider import INERT_LIMIT_SHARE, LEVER
 from haptic_gym.loop.stats import RunStats
-from haptic_gym.loop.tick import _bad_command, loop_delay, lsq_coefficients
+from haptic_gym.loop.tick import _bad_command, damper_scale, lsq_coefficients, sensing_constants
 from haptic_gym.loop.trace import EXCESS_TOL, PULL_TOL
 
 __all__ = ["run_slider", "slider_quantum"]
@@ -69,7 +69,6 @@ def run_slider(loop: Any, n: int) -> tuple[RunStats, str]:
     res_q = slider_quantum(opts)
     quant = res_q is not None
     filt = opts.velocity == "lowpass"
-    lp = math.exp(-2.0 * math.pi * opts.velocity_cutoff * ts) if filt else 0.0
     lsq = opts.velocity == "lsq"
     hist = loop._hist
     nw = len(hist)
@@ -79,12 +78,7 @@ def run_slider(loop: Any, n: int) -> tuple[RunStats, str]:
     nd = len(pending)
     pi_ = loop._pending_i
     amp = opts.amplifier_bandwidth is not None
-    if amp:
-        lam = 2.0 * math.pi * opts.amplifier_bandwidth * ts
-        amp_a = math.exp(-lam)
-        amp_g = (1.0 - amp_a) / lam
-    else:
-        amp_a = amp_g = 0.0
+    lp, amp_a, amp_g = sensing_constants(opts, ts)
     y2 = loop._tau_amp[2]
     wall = loop.wall
     zw = wall.height
@@ -105,7 +99,7 @@ def run_slider(loop: Any, n: int) -> tuple[RunStats, str]:
         mg = memoryview(gvec)
         if loop._geo_for is None:
             # the sampled-damper inertia, scaled for the loop's delay as loop.tick.damper_inertia
-            m_damp = dev.inertia() * (ts / (ts + 2.0 * loop_delay(loop))) * np.eye(3)
+            m_damp = dev.inertia() * damper_scale(loop) * np.eye(3)
             set_geo(None, m_damp)
             loop._geo_for = m_damp
     fref, vv, fmax, dxa, fheld = (np.zeros(3) for _ in range(5))

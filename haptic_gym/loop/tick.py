@@ -94,6 +94,29 @@ def loop_delay(loop: Any) -> float:
     return td
 
 
+def damper_scale(loop: Any) -> float:
+    """``Ts/(Ts + 2T_d)``: the factor the loop's known delay (:func:`loop_delay`) puts on the
+    inertia a sampled damper is sized on (:func:`damper_inertia`; 1 for ideal sensing)."""
+    ts = loop.ts
+    return ts / (ts + 2.0 * loop_delay(loop))
+
+
+def sensing_constants(opts: Any, ts: float) -> tuple[float, float, float]:
+    """The per-run constants of the velocity filter and the amplifier lag.
+
+    Returns:
+        ``(lp, amp_a, amp_g)``: the first-order low-pass's ``exp(-2π f_c Ts)`` (0.0 unless
+        ``opts.velocity == "lowpass"``), and the amplifier's ``exp(-λ)`` and ``(1 - exp(-λ))/λ``
+        with ``λ = 2π f_bw Ts`` (its tick's mean response; both 0.0 without an amplifier lag).
+    """
+    lp = math.exp(-2.0 * math.pi * opts.velocity_cutoff * ts) if opts.velocity == "lowpass" else 0.0
+    if opts.amplifier_bandwidth is None:
+        return lp, 0.0, 0.0
+    lam = 2.0 * math.pi * opts.amplifier_bandwidth * ts
+    amp_a = math.exp(-lam)
+    return lp, amp_a, (1.0 - amp_a) / lam
+
+
 #: The damper inertia is recomputed when an encoder angle has moved this far (rad) since the
 #: last computation: the device's inertia changes by about 0.3 % over 0.01 rad (3.0-3.5e-3
 #: kg·m² at home to 3.3-3.8e-3 at the workspace's edge, ~0.3 rad away), and a MuJoCo mass
@@ -113,7 +136,6 @@ def damper_inertia(loop: Any) -> np.ndarray:
     ideal sensing. Kept until an encoder angle moves by :data:`INERTIA_STEP` (the state
     decides, so both ticks agree).
     """
-    ts = loop.ts
     q = loop.encoder_angles
     cached = loop._damper_inertia
     if (
@@ -121,7 +143,7 @@ def damper_inertia(loop: Any) -> np.ndarray:
         and max(abs(a - b) for a, b in zip(q, cached[0], strict=True)) < INERTIA_STEP
     ):
         return cached[1]
-    m = port_inertia(loop) * (ts / (ts + 2.0 * loop_delay(loop)))
+    m = port_inertia(loop) * damper_scale(loop)
     loop._damper_inertia = (q, m)
     return m
 
@@ -172,7 +194,6 @@ def run_python(loop: Any, n: int) -> tuple[RunStats, str]:
     res_q = opts.quantum
     quant = res_q is not None
     filt = opts.velocity == "lowpass"
-    lp = math.exp(-2.0 * math.pi * opts.velocity_cutoff * ts) if filt else 0.0
     lsq = opts.velocity == "lsq"
     hist = loop._hist
     nw = len(hist)
@@ -182,12 +203,7 @@ def run_python(loop: Any, n: int) -> tuple[RunStats, str]:
     nd = len(pending)
     pi_ = loop._pending_i
     amp = opts.amplifier_bandwidth is not None
-    if amp:
-        lam = 2.0 * math.pi * opts.amplifier_bandwidth * ts
-        amp_a = math.exp(-lam)
-        amp_g = (1.0 - amp_a) / lam  # the tick's mean of the first-order response
-    else:
-        amp_a = amp_g = 0.0
+    lp, amp_a, amp_g = sensing_constants(opts, ts)
     y0, y1, y2 = loop._tau_amp
     wall = loop.wall
     zw = wall.height
