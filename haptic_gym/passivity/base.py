@@ -142,7 +142,7 @@ class PassivityController:
         self._pull: np.ndarray | None = None
         #: Port inertia: an (n, n) matrix, a scalar (``m·I``) or None (the PC's fallback).
         self._inertia: np.ndarray | float | None = None
-        #: ``Ts/H`` of a PC that drains its reservoir over a horizon ``H`` (:meth:`demand`);
+        #: ``Ts/H`` of a PC that drains its reservoir over a horizon ``H`` (:meth:`demand_energy`);
         #: 0.0: the plain demand ``-E``, acting only when ``E < 0``.
         self._drain = 0.0
 

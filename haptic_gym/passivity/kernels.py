@@ -105,10 +105,11 @@ if (
     or _PULL_ROUNDING != _qp_mod.PULL_ROUNDING
 ):
     raise RuntimeError(
-        "haptic_gym.passivity.kernels: its copies of VV_REST/DIRECTION_EPS/FREE_PULL_EPS "
-        f"({_VV_REST}, {_DIRECTION_EPS}, {_FREE_PULL_EPS}) differ from base.py's and "
-        f"active_set.py's ({_base.VV_REST}, {_base.DIRECTION_EPS}, "
-        f"{_active_set_mod.FREE_PULL_EPS}); update kernels.py"
+        "haptic_gym.passivity.kernels: its copies of FORCE_CEILING/VV_REST/DIRECTION_EPS/"
+        f"FREE_PULL_EPS/PULL_ROUNDING ({_FORCE_CEILING}, {_VV_REST}, {_DIRECTION_EPS}, "
+        f"{_FREE_PULL_EPS}, {_PULL_ROUNDING}) differ from base.py's, active_set.py's and "
+        f"qp.py's ({_base.FORCE_CEILING}, {_base.VV_REST}, {_base.DIRECTION_EPS}, "
+        f"{_active_set_mod.FREE_PULL_EPS}, {_qp_mod.PULL_ROUNDING}); update kernels.py"
     )
 _INF = math.inf
 
