@@ -275,6 +275,21 @@ def test_kernel_spec_maps_every_builtin_and_its_parameters():
             assert not K.kernel_spec(make_controller(name))[1][K.P_PULL :].any()
 
 
+def test_kernel_spec_carries_the_horizons_drain_and_refuses_it_elsewhere():
+    """prioritized-active-set's drain Ts/H travels in params[2] (0.0 for horizon=None); a
+    drain set on any other PC has no kernel to run it, so that PC takes the Python tick."""
+    pas = make_controller("prioritized-active-set", ts=2e-4, horizon=1e-3)
+    assert K.kernel_spec(pas)[1][2] == pytest.approx(0.2, rel=1e-15)
+    plain = make_controller("prioritized-active-set", horizon=None)
+    assert K.kernel_spec(plain)[1][2] == 0.0
+    for name in KERNEL_PCS:
+        if name == "prioritized-active-set":
+            continue
+        pc = make_controller(name)
+        pc._drain = 0.1
+        assert K.kernel_spec(pc) is None, name
+
+
 def test_kernel_spec_carries_the_geometry_the_pc_holds():
     pas = make_controller("prioritized-active-set", mass=0.25)
     params = K.kernel_spec(pas)[1]

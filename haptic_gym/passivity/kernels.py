@@ -1134,7 +1134,8 @@ def kernel_spec(pc: object, dx_from_v: bool = False) -> tuple[int, np.ndarray, n
         classes; ``params`` holds the geometry the PC was last given (:func:`geometry_into`).
         ``None`` for anything else (a plug-in, a subclass of a built-in that may override its
         arithmetic, a PC whose observer was replaced, a geometry PC holding a pull direction or
-        an inertia that is not 3-D), which must run through the Python tick.
+        an inertia that is not 3-D, another PC given a horizon's drain), which must run through
+        the Python tick.
     """
     pc_id = _CLASSES.get(type(pc))
     if pc_id is None:
@@ -1143,6 +1144,8 @@ def kernel_spec(pc: object, dx_from_v: bool = False) -> tuple[int, np.ndarray, n
     obs = pc.observer
     if type(obs) is not EnergyObserver or obs.ts != pc.ts:
         return None
+    if pc._drain and pc_id != 9:
+        return None  # a horizon's drain on another PC: only prioritized-active-set's kernel has one
     if pc_id == 2:
         cap = float(pc.alpha_max)  # type: ignore[attr-defined]
     elif pc_id in (6, 7):
