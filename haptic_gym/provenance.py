@@ -1,10 +1,16 @@
-"""Where a number came from: Python, platform, library versions, code revision, physics settings.
+"""Where a number came from: Python, platform, machine, library versions, code revision, physics.
 
 Every results file, report and agent card records :func:`environment`, and says so when the
 installed libraries are not the ones in the lock (``requirements/lock.txt``, the versions the
 published numbers come from): :func:`lock_differences`. An installed wheel has no
 ``requirements/`` folder, so ``./dev.sh lock`` also writes the pins to ``haptic_gym/_lock.json``,
 package data that this module reads.
+
+glibc's libm picks CPU-specific code for ``sin``, ``cos``, ``exp``, ``atan2`` ... when a process
+starts (FMA or not), and a chaotic episode grows those last-bit differences, so every record also
+names the machine and the libm variant it was computed on: :func:`machine` (``python
+haptic_gym/provenance.py machine`` prints it). It is information, never part of a record's key:
+a record made on one machine is reused on another exactly as before.
 
 Only the standard library is imported at module level: ``./dev.sh lock`` runs this file as a
 script (``python haptic_gym/provenance.py write-lock-json LOCK OUT``) with pip-tools' Python,
@@ -23,11 +29,13 @@ from __future__ import annotations
 
 import functools
 import json
+import os
 import platform
 import re
+import struct
 import subprocess
 import sys
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -141,6 +149,266 @@ def git_revision() -> tuple[str | None, bool | None]:
     return commit or None, dirty
 
 
+# ---------------------------------------------------------------------------------- machine
+#: Where glibc's dynamic loader usually is on x86-64 (the last place :func:`find_loader` looks).
+DEFAULT_LOADER = "/lib64/ld-linux-x86-64.so.2"
+#: The :func:`machine` fields ``haptic-gym leaderboard verify`` compares with the recorded ones.
+MACHINE_FIELDS = ("cpu", "glibc", "isa_level", "libm_path", "tunables")
+#: What :func:`machine` calls an x86-64 machine with none of the glibc-hwcaps levels v2..v4.
+BASELINE_LEVEL = "x86-64-baseline"
+
+# (features[] index, register, bit) of the CPU features glibc's libm ifuncs test. The index is
+# glibc's CPUID_INDEX order (1, 7, 0x80000001, 0xD/ECX=1, 0x80000007, ...); the register is
+# 0 eax, 1 ebx, 2 ecx, 3 edx. Checked against /proc/cpuinfo on an AMD EPYC (glibc 2.36):
+# features[0x2] is leaf 0x80000001 (ECX bit 0 lahf_lm, 5 abm, 6 sse4a; EDX bit 29 lm).
+_FMA = (0, 2, 12)  # CPUID.1:ECX.FMA
+_AVX2 = (1, 1, 5)  # CPUID.(7,0):EBX.AVX2
+_FMA4 = (2, 2, 16)  # CPUID.80000001h:ECX.FMA4
+# "active" since glibc 2.34, "usable" in 2.33
+_FEATURE = re.compile(
+    r"^x86\.cpu_features\.features\[0x([0-9a-f]+)\]\.(?:active|usable)\[0x([0-9a-f]+)\]"
+    r"=0x([0-9a-f]+)$"
+)
+
+
+def cpu_model() -> str:
+    """The CPU's model name: ``/proc/cpuinfo``'s first ``model name``, else
+    :func:`platform.processor`, else ``"unknown"``."""
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as f:
+            for line in f:
+                key, sep, value = line.partition(":")
+                if sep and key.strip() == "model name" and value.strip():
+                    return " ".join(value.split())
+    except OSError:
+        pass
+    return platform.processor().strip() or "unknown"
+
+
+def glibc_version() -> str | None:
+    """The version of the glibc this process runs on (``"2.36"``), or ``None`` if it is not
+    glibc (musl, macOS, Windows)."""
+    try:
+        name, _, version = (os.confstr("CS_GNU_LIBC_VERSION") or "").partition(" ")
+        if name == "glibc" and version:
+            return version
+    except (AttributeError, ValueError, OSError):  # no confstr, or no such name here
+        pass
+    lib, version = platform.libc_ver()
+    return version if lib == "glibc" and version else None
+
+
+def start_tunables() -> str | None:
+    """The ``GLIBC_TUNABLES`` this process started with (``None`` if unset).
+
+    glibc reads it once, at the start, to pick the libm variants, so that value is the one in
+    effect: ``/proc/self/environ`` (the environment the process was started with); where that
+    cannot be read, ``os.environ``.
+    """
+    try:
+        with open("/proc/self/environ", "rb") as f:
+            block = f.read()
+    except OSError:
+        return os.environ.get("GLIBC_TUNABLES")
+    for entry in block.split(b"\0"):
+        if entry.startswith(b"GLIBC_TUNABLES="):
+            return entry[len(b"GLIBC_TUNABLES=") :].decode("utf-8", "replace")
+    return None
+
+
+def _pt_interp(path: str) -> str | None:
+    """The program interpreter (``PT_INTERP``) of a 64-bit little-endian ELF file, or ``None``."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(64)
+            if len(head) < 64 or head[:4] != b"\x7fELF" or head[4] != 2 or head[5] != 1:
+                return None
+            (phoff,) = struct.unpack_from("<Q", head, 32)
+            phentsize, phnum = struct.unpack_from("<HH", head, 54)
+            for i in range(phnum):
+                f.seek(phoff + i * phentsize)
+                ptype, _, offset, _, _, filesz = struct.unpack("<IIQQQQ", f.read(40))
+                if ptype == 3:  # PT_INTERP
+                    f.seek(offset)
+                    return f.read(filesz).rstrip(b"\0").decode() or None
+    except (OSError, struct.error, UnicodeDecodeError):
+        pass
+    return None
+
+
+def find_loader() -> str | None:
+    """The glibc dynamic loader (``ld.so``) of this process, or ``None`` if none is found.
+
+    In this order: the ``ld-*.so*`` mapped into this process (``/proc/self/maps``: the loader
+    whose CPU features libm's ifuncs read), the ``PT_INTERP`` of :data:`sys.executable`, and
+    :data:`DEFAULT_LOADER`.
+    """
+    candidates = []
+    try:
+        with open("/proc/self/maps", encoding="utf-8", errors="replace") as f:
+            for line in f:
+                fields = line.split(None, 5)  # address perms offset dev inode [path]
+                path = fields[5].strip() if len(fields) == 6 else ""
+                base = os.path.basename(path)
+                if base.startswith("ld-") and ".so" in base:
+                    candidates.append(path)
+                    break
+    except OSError:
+        pass
+    candidates += [_pt_interp(sys.executable) or "", DEFAULT_LOADER]
+    for path in candidates:
+        if path and os.path.isfile(path) and os.access(path, os.X_OK):
+            return path
+    return None
+
+
+def parse_diagnostics(text: str) -> tuple[str, str]:
+    """The ``(isa_level, libm_path)`` of an x86-64 ``ld.so --list-diagnostics`` output.
+
+    Args:
+        text: The loader's output (glibc >= 2.33).
+
+    Returns:
+        ``isa_level``: the first (highest) of ``dl_hwcaps_subdirs`` whose bit is set in
+        ``dl_hwcaps_subdirs_active`` (e.g. ``"x86-64-v3"``), :data:`BASELINE_LEVEL` if none is.
+        ``libm_path``: ``"fma"`` when FMA and AVX2 are both active (glibc's ifunc condition for
+        ``__sin_fma``, ``__exp_fma``, ``__atan2_fma`` ...), else ``"fma4"`` when FMA4 is, else
+        ``"sse2"``. The AVX variants glibc has of some functions (``__sin_avx``) are the SSE2
+        code VEX-encoded (``-msse2avx``), the same results, so they count as ``"sse2"``.
+
+    Raises:
+        ValueError: if the output lacks the hwcaps or the CPU feature lines.
+    """
+    values: dict[str, str] = {}
+    active: dict[tuple[int, int], int] = {}
+    for line in text.splitlines():
+        m = _FEATURE.match(line.strip())
+        if m:
+            active[(int(m.group(1), 16), int(m.group(2), 16))] = int(m.group(3), 16)
+            continue
+        key, sep, value = line.strip().partition("=")
+        if sep and key in ("dl_hwcaps_subdirs", "dl_hwcaps_subdirs_active"):
+            values[key] = value.strip().strip('"')
+    if len(values) < 2 or not active:
+        raise ValueError("no dl_hwcaps_subdirs or x86 cpu_features lines in the diagnostics")
+    subdirs = values["dl_hwcaps_subdirs"].split(":")
+    mask = int(values["dl_hwcaps_subdirs_active"], 0)
+    level = next((d for i, d in enumerate(subdirs) if mask >> i & 1), BASELINE_LEVEL)
+
+    def on(feature: tuple[int, int, int]) -> bool:
+        index, reg, bit = feature
+        return bool(active.get((index, reg), 0) >> bit & 1)
+
+    path = "fma" if on(_FMA) and on(_AVX2) else "fma4" if on(_FMA4) else "sse2"
+    return level, path
+
+
+def _libm_dispatch(glibc: str | None, tunables: str | None) -> tuple[str | None, str | None, str]:
+    """``(isa_level, libm_path, reason)``; the reason is ``""`` when both were read."""
+    arch, bits = platform.machine() or "unknown", struct.calcsize("P") * 8
+    if arch.lower() not in ("x86_64", "amd64") or bits != 64:
+        return None, None, f"not an x86-64 process ({arch}, {bits}-bit)"
+    if glibc is None:
+        return None, None, "not glibc"
+    loader = find_loader()
+    if loader is None:
+        return None, None, "no glibc dynamic loader (ld.so) found"
+    env = {k: v for k, v in os.environ.items() if k != "GLIBC_TUNABLES"}
+    if tunables is not None:  # the value this process started with, not a later os.environ
+        env["GLIBC_TUNABLES"] = tunables
+    try:  # the output lists the environment too: only the hwcaps and cpu_features lines are read
+        out = subprocess.run(
+            [loader, "--list-diagnostics"],
+            capture_output=True,
+            text=True,
+            errors="replace",
+            env=env,
+            timeout=10,
+            check=False,
+        )
+        return (*parse_diagnostics(out.stdout), "")
+    except (OSError, subprocess.SubprocessError, ValueError) as exc:
+        return None, None, f"{loader} --list-diagnostics (glibc >= 2.33) failed: {exc}"
+
+
+@functools.cache
+def _machine() -> dict[str, Any]:
+    glibc = glibc_version()
+    tunables = start_tunables()
+    level, path, reason = _libm_dispatch(glibc, tunables)
+    return {
+        "cpu": cpu_model(),
+        "glibc": glibc,
+        "isa_level": level,
+        "libm_path": path,
+        "tunables": tunables,
+        "reason": reason or None,
+    }
+
+
+def machine() -> dict[str, Any]:
+    """The machine a number is computed on and the libm variant it uses, as plain JSON.
+
+    Read once per process (cached: one ``ld.so --list-diagnostics`` run of a few
+    milliseconds), since glibc fixes its choice when the process starts.
+
+    Returns:
+        ``cpu`` (:func:`cpu_model`), ``glibc`` (:func:`glibc_version`), ``isa_level`` and
+        ``libm_path`` (see :func:`parse_diagnostics`: e.g. ``"x86-64-v3"`` and ``"fma"``; read
+        from the dynamic loader, which applies ``GLIBC_TUNABLES`` as libm does), ``tunables``
+        (:func:`start_tunables`) and ``reason``: why ``isa_level`` and ``libm_path`` are
+        ``None`` (not x86-64, not glibc, glibc < 2.33), or ``None`` when they were read.
+
+    Example:
+        >>> sorted(machine())
+        ['cpu', 'glibc', 'isa_level', 'libm_path', 'reason', 'tunables']
+    """
+    return dict(_machine())
+
+
+def machine_clause(m: Mapping[str, Any]) -> str:
+    """A :func:`machine` record in a few words: ``AMD EPYC, glibc 2.36, libm fma (x86-64-v3)``
+    (and the ``GLIBC_TUNABLES`` when set)."""
+    libm = f"libm {m.get('libm_path') or 'path unknown'}"
+    if m.get("isa_level"):
+        libm += f" ({m['isa_level']})"
+    glibc = f"glibc {m['glibc']}" if m.get("glibc") else "not glibc"
+    out = f"{m.get('cpu') or 'unknown CPU'}, {glibc}, {libm}"
+    return out + (f", GLIBC_TUNABLES={m['tunables']}" if m.get("tunables") else "")
+
+
+def machine_differences(
+    recorded: Iterable[Mapping[str, Any] | None], here: Mapping[str, Any] | None = None
+) -> dict[str, tuple[str, str]]:
+    """Where the recorded machines differ from this one, field by field.
+
+    Information only: another libm variant can change the last bits of an episode, which the
+    suite's tolerances absorb; records are reused across machines all the same.
+
+    Args:
+        recorded: :func:`environment` records (``None`` or without ``machine``: skipped).
+        here: This machine (default :func:`machine`).
+
+    Returns:
+        ``{field: (recorded values, joined by ", ", this machine's value)}`` for the
+        :data:`MACHINE_FIELDS` that differ; ``None`` shows as ``"none"``.
+    """
+    here = machine() if here is None else here
+    seen: dict[str, set[str]] = {}
+    for env in recorded:
+        m = env.get("machine") if isinstance(env, Mapping) else None
+        if not isinstance(m, Mapping):
+            continue
+        for k in MACHINE_FIELDS:
+            if k in m and m[k] != here.get(k):
+                seen.setdefault(k, set()).add(str(m[k]) if m[k] is not None else "none")
+    return {
+        k: (", ".join(sorted(seen[k])), str(here.get(k)) if here.get(k) is not None else "none")
+        for k in MACHINE_FIELDS
+        if k in seen
+    }
+
+
 def environment(physics: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """What a result was made with, as plain JSON.
 
@@ -149,9 +417,10 @@ def environment(physics: Mapping[str, Any] | None = None) -> dict[str, Any]:
             ``None`` where no env is at hand.
 
     Returns:
-        ``python``, ``platform``, ``haptic_gym`` (version), ``git_commit`` and ``git_dirty``
-        (``None`` outside a checkout), ``packages`` (:func:`installed_versions`),
-        ``lock_differences`` (:func:`lock_differences`) and ``physics``.
+        ``python``, ``platform``, ``machine`` (:func:`machine`: CPU, glibc, libm variant),
+        ``haptic_gym`` (version), ``git_commit`` and ``git_dirty`` (``None`` outside a
+        checkout), ``packages`` (:func:`installed_versions`), ``lock_differences``
+        (:func:`lock_differences`) and ``physics``.
 
     Raises:
         TypeError: if ``physics`` is not a mapping or ``None``.
@@ -162,6 +431,7 @@ def environment(physics: Mapping[str, Any] | None = None) -> dict[str, Any]:
     return {
         "python": platform.python_version(),
         "platform": platform.platform(),
+        "machine": machine(),
         "haptic_gym": package_version("haptic-gym") or "unknown",
         "git_commit": commit,
         "git_dirty": dirty,
@@ -183,7 +453,7 @@ def loop_physics(loop: Any) -> dict[str, Any]:
 
 def summary_line(env: Mapping[str, Any]) -> str:
     """One sentence for a report header: code, Python, platform, versions, whether they are the
-    lock's, and the physics settings when recorded."""
+    lock's, the machine (:func:`machine_clause`) and the physics settings when recorded."""
     commit = env.get("git_commit")
     code = f"haptic_gym {env.get('haptic_gym', '?')}"
     if commit:
@@ -192,6 +462,8 @@ def summary_line(env: Mapping[str, Any]) -> str:
     line = f"{code}, Python {env.get('python', '?')} on {env.get('platform', '?')}; {pkgs}"
     diffs = env.get("lock_differences") or []
     line += f" ({'NOT ' if diffs else ''}the versions of {LOCK_FILE})"
+    if isinstance(env.get("machine"), Mapping):
+        line += f"; on {machine_clause(env['machine'])}"
     if env.get("physics"):
         line += "; physics: " + ", ".join(f"{k} {v}" for k, v in env["physics"].items())
     return line + "."
@@ -231,8 +503,14 @@ def write_lock_json(lock_path: str | Path, out: str | Path) -> dict[str, Any]:
 
 
 def _main(argv: list[str]) -> int:
+    if argv == ["machine"]:
+        print(json.dumps(machine(), indent=1))
+        return 0
     if len(argv) != 3 or argv[0] != "write-lock-json":
-        print("usage: provenance.py write-lock-json LOCK.txt OUT.json", file=sys.stderr)
+        print(
+            "usage: provenance.py write-lock-json LOCK.txt OUT.json | provenance.py machine",
+            file=sys.stderr,
+        )
         return 2
     data = write_lock_json(argv[1], argv[2])
     print(f"{argv[2]}: {len(data['packages'])} pins", file=sys.stderr)

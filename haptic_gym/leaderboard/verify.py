@@ -55,6 +55,9 @@ class Verification:
         metrics: ``{metric: {"compared", "agreed", "max_diff", "abs", "rel"}}``.
         disagreements: One line per disagreeing (episode, metric or status).
         versions: ``{package: (stored, here)}`` for recorded versions that differ from these.
+        machine: ``{field: (recorded, here)}`` where the records' machine (CPU, glibc, libm
+            path) differs from this one (:func:`haptic_gym.provenance.machine_differences`):
+            information, not a failure.
     """
 
     results_path: Path
@@ -64,6 +67,7 @@ class Verification:
     metrics: dict[str, dict[str, float]] = field(default_factory=dict)
     disagreements: list[str] = field(default_factory=list)
     versions: dict[str, tuple[str, str]] = field(default_factory=dict)
+    machine: dict[str, tuple[str, str]] = field(default_factory=dict)
 
     @property
     def ok(self) -> bool:
@@ -83,6 +87,9 @@ class Verification:
             )
         for k, (old, new) in self.versions.items():
             out.append(f"- recorded {k} {old}, here {new}")
+        if self.machine:
+            diffs = "; ".join(f"{k} {old}, here {new}" for k, (old, new) in self.machine.items())
+            out.append(f"- recorded on another machine: {diffs} (last bits may differ)")
         out += [
             "",
             "| metric | agreed | max abs diff | abs tol | rel tol |",
@@ -156,6 +163,7 @@ def verify_results(
         SuiteError: if the suite whose tolerances apply cannot be loaded.
     """
     from haptic_gym.leaderboard.versions import package_versions
+    from haptic_gym.provenance import machine_differences
 
     if sample < 1:
         raise ValueError(f"--sample must be >= 1 episode, got {sample}")
@@ -172,6 +180,7 @@ def verify_results(
         stored = {str((r.get("versions") or {}).get(k)) for r in picked}
         for old in sorted(stored - {here[k]}):
             res.versions[k] = (old, here[k])
+    res.machine = machine_differences(r.get("environment") for r in picked)
     suites: dict[str, Suite] = {}
     for r in picked:
         name = str(r["suite"])
