@@ -224,24 +224,43 @@ def add_leaderboard_parser(sub: argparse._SubParsersAction) -> argparse.Argument
         "fake_episode for a physics-free dry run)",
     )
     p.set_defaults(func=run_cli)
-    sub_lb = p.add_subparsers(dest="leaderboard_command", metavar="{verify}")
+    sub_lb = p.add_subparsers(dest="leaderboard_command", metavar="{verify,crosscheck}")
     v = sub_lb.add_parser(
         "verify",
         help="re-run a random sample of a results file's episodes and check its numbers",
         description=(
             "Re-run a seeded random sample of DIR/results.jsonl's episodes here and report, "
             "per metric, whether the stored values agree with the re-run within the suite's "
-            "tolerances. Exit status 0 if everything agrees, 1 on any disagreement or a line "
-            "that fails its CRC, 2 if there is no results file."
+            "tolerances. With --against REFERENCE instead of DIR: re-run the reference's "
+            "(controller, cell) pairs here and judge each one episode by episode where the "
+            "suite measured it deterministic across libm paths, by its seed mean where it is "
+            "chaotic (docs/leaderboard.md, 'Reproducing the published numbers'). Exit status "
+            "0 if everything agrees, 1 on any disagreement or a line that fails its CRC, 2 if "
+            "there is no results file."
         ),
     )
-    v.add_argument("dir", metavar="DIR", help="a leaderboard output folder (or results.jsonl)")
+    v.add_argument(
+        "dir", metavar="DIR", nargs="?", help="a leaderboard output folder (or results.jsonl)"
+    )
+    v.add_argument(
+        "--against",
+        metavar="REFERENCE",
+        help="a reference results file (.jsonl or .jsonl.gz, e.g. the committed "
+        "docs/results/suite-v3.jsonl.gz) to reproduce here, instead of DIR",
+    )
+    v.add_argument(
+        "--controllers",
+        dest="verify_controllers",
+        metavar="A,B,...",
+        help="with --against: only these controllers' pairs",
+    )
     v.add_argument(
         "--sample",
         type=arg_int(1, 1_000_000),
-        default=10,
+        default=None,
         metavar="N",
-        help="episodes to re-run (default 10; all if fewer)",
+        help="episodes to re-run (default 10; all if fewer); with --against, (controller, "
+        "cell) pairs, every seed of each (default: every pair)",
     )
     v.add_argument(
         "--seed", type=arg_int(0, 2**32 - 1), default=0, metavar="S", help="sample seed (0)"
@@ -268,23 +287,81 @@ def add_leaderboard_parser(sub: argparse._SubParsersAction) -> argparse.Argument
         help="advanced: the episode function the results were made with",
     )
     v.set_defaults(func=verify_cli)
+    x = sub_lb.add_parser(
+        "crosscheck",
+        help="compare two runs of one suite (e.g. under two libm paths): chaotic cells, "
+        "ranking, gate verdicts",
+        description=(
+            "Compare two leaderboard runs of one suite, typically the same command on two "
+            "libm paths (run B under GLIBC_TUNABLES=glibc.cpu.hwcaps=-AVX2,-FMA): which "
+            "(controller, cell) pairs are chaotic (an episode moved beyond the suite's verify "
+            "tolerances), how far their cell means moved against their intervals, and whether "
+            "the ranking and every gate verdict are the same. Exit status 0 if they are, 1 if "
+            "not, 2 for a missing file."
+        ),
+    )
+    x.add_argument("run_a", metavar="A", help="run A: a leaderboard folder or results file")
+    x.add_argument("run_b", metavar="B", help="run B, likewise")
+    x.add_argument(
+        "--write-suite",
+        metavar="SUITE.json",
+        help="record the chaotic pairs in this suite file (key libm_chaotic)",
+    )
+    x.add_argument("--out", dest="crosscheck_out", metavar="FILE.md", help="also write the report")
+    x.set_defaults(func=crosscheck_cli)
     return p
 
 
 def verify_cli(args: argparse.Namespace) -> int:
-    """``haptic-gym leaderboard verify DIR``: 0 if the sample agrees, 1 if not, 2 no file."""
-    from haptic_gym.leaderboard.verify import verify_cli_run
+    """``haptic-gym leaderboard verify DIR`` or ``verify --against REFERENCE``: 0 if it agrees,
+    1 if not, 2 no file."""
+    from haptic_gym.leaderboard.verify import verify_against_cli_run, verify_cli_run
 
-    code, text = verify_cli_run(
-        args.dir,
-        args.sample,
-        args.seed,
-        args.verify_suite,
-        args.verify_episode_fn,
-        args.verify_jobs,
-    )
+    if (args.dir is None) == (args.against is None):
+        raise ConfigError("leaderboard verify needs either DIR or --against REFERENCE, not both")
+    if args.against is not None:
+        ctrls = None if args.verify_controllers is None else _names(args.verify_controllers)
+        code, text = verify_against_cli_run(
+            args.against,
+            args.sample,
+            args.seed,
+            args.verify_suite,
+            args.verify_episode_fn,
+            args.verify_jobs,
+            ctrls,
+        )
+    else:
+        if args.verify_controllers is not None:
+            raise ConfigError("--controllers applies to verify --against only")
+        code, text = verify_cli_run(
+            args.dir,
+            10 if args.sample is None else args.sample,
+            args.seed,
+            args.verify_suite,
+            args.verify_episode_fn,
+            args.verify_jobs,
+        )
     print(text, file=sys.stderr if code == 2 else sys.stdout)
     return code
+
+
+def crosscheck_cli(args: argparse.Namespace) -> int:
+    """``haptic-gym leaderboard crosscheck A B``: 0 same ranking and gates, 1 not, 2 no file."""
+    from haptic_gym.leaderboard.crosscheck import compare_runs, write_suite_block
+
+    try:
+        check = compare_runs(args.run_a, args.run_b)
+    except (FileNotFoundError, SuiteError, ValueError) as exc:
+        print(f"haptic-gym leaderboard crosscheck: {exc}", file=sys.stderr)
+        return 2
+    text = check.markdown()
+    print(text)
+    if args.crosscheck_out:
+        Path(args.crosscheck_out).write_text(text + "\n", encoding="utf-8")
+    if args.write_suite:
+        write_suite_block(check, args.write_suite)
+        print(f"\n{args.write_suite}: libm_chaotic written", file=sys.stderr)
+    return 0 if check.ok else 1
 
 
 def bench_cli(args: argparse.Namespace) -> int:

@@ -182,6 +182,10 @@ class Suite:
             verify`` (``"default"`` for the metrics not named); see :meth:`tolerance`.
         records_as: The suite name results are stored under (:attr:`record_name`); a variant
             keeps its suite's, so every variant reuses the episodes any other one ran.
+        libm_chaotic: What ``haptic-gym leaderboard crosscheck --write-suite`` measured: the
+            (controller, cell) pairs whose episodes move between libm paths (``"chaotic"``:
+            ``{controller: [cell_id, ...]}``) among the controllers compared; empty if never
+            measured. See :meth:`is_chaotic`.
     """
 
     name: str
@@ -194,6 +198,7 @@ class Suite:
     physics: Mapping[str, Any] = field(default_factory=dict)
     tolerances: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
     records_as: str = ""
+    libm_chaotic: Mapping[str, Any] = field(default_factory=dict)
 
     @property
     def record_name(self) -> str:
@@ -227,6 +232,17 @@ class Suite:
         ``|a - b| <= abs + rel * max(|a|, |b|)`` (in the metric's unit)."""
         t = self.tolerances.get(metric) or self.tolerances.get("default") or DEFAULT_TOLERANCE
         return float(t["abs"]), float(t["rel"])
+
+    def is_chaotic(self, controller: str, cell_id: str) -> bool:
+        """Whether a (controller, ``scenario/device/sensing``) pair is judged by its seed mean
+        rather than episode by episode: it was measured chaotic across libm paths, or it was
+        never measured (a controller the crosscheck did not run, such as a plug-in)."""
+        block = self.libm_chaotic or {}
+        chaotic = block.get("chaotic") or {}
+        measured = set(block.get("controllers") or chaotic)
+        if controller not in measured:
+            return True
+        return cell_id in chaotic.get(controller, ())
 
     @property
     def n_seeds(self) -> int:
@@ -403,6 +419,7 @@ class Suite:
             "scoring": dict(self.scoring),
             "quick": dict(self.quick),
             "tolerances": {k: dict(v) for k, v in self.tolerances.items()},
+            "libm_chaotic": dict(self.libm_chaotic),
         }
 
 
@@ -504,6 +521,12 @@ def validate_suite(
     quick = data.get("quick", {"duration_s": 0.5, "seeds": [0]})
     if not isinstance(quick, Mapping):
         raise bad("'quick' must be an object")
+    chaotic = data.get("libm_chaotic", {})
+    if not isinstance(chaotic, Mapping) or not isinstance(chaotic.get("chaotic", {}), Mapping):
+        raise bad("'libm_chaotic' must be an object with a 'chaotic' object {controller: [cell]}")
+    for c, cells_ in (chaotic.get("chaotic") or {}).items():
+        if not isinstance(cells_, list) or not all(isinstance(x, str) for x in cells_):
+            raise bad(f"libm_chaotic.chaotic[{c!r}] must be a list of scenario/device/sensing")
     return Suite(
         name=name,
         version=version,
@@ -514,6 +537,7 @@ def validate_suite(
         source=source,
         physics=physics,
         tolerances=tolerances,
+        libm_chaotic=dict(chaotic),
     )
 
 

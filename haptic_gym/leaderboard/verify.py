@@ -232,6 +232,284 @@ def _compare(
             res.disagreements.append(f"{where}: `{m}` stored {a!r}, here {b!r}")
 
 
+# ----------------------------------------------------------------------------- --against
+#: Two-sided level of the interval a chaotic pair's seed means are compared with.
+REPRODUCE_LEVEL = 0.99
+
+
+def means_agree(
+    a: Sequence[float], b: Sequence[float], tol: tuple[float, float], level: float = REPRODUCE_LEVEL
+) -> tuple[bool, float]:
+    """Whether two seed samples of one cell metric have the same mean, within the episode
+    tolerance ``tol = (abs, rel)`` or within the ``level`` Welch confidence interval of the
+    difference of their means (scipy's ``ttest_ind(equal_var=False)``).
+
+    Returns:
+        ``(agree, bound)``: the verdict and the half-width it was judged against.
+
+    Example:
+        >>> means_agree([1.0, 1.2, 0.9], [1.1, 1.0, 1.3], (0.0, 0.0))[0]
+        True
+        >>> means_agree([1.0, 1.0], [2.0, 2.0], (1e-6, 0.0))[0]
+        False
+    """
+    import numpy as np
+    from scipy import stats
+
+    x = np.asarray([v for v in a if v is not None and math.isfinite(v)], float)
+    y = np.asarray([v for v in b if v is not None and math.isfinite(v)], float)
+    if len(x) != len(a) or len(y) != len(b):  # a non-finite value matches only a non-finite one
+        return len(x) == len(y) and len(x) == len(a), 0.0
+    if not len(x):
+        return True, 0.0
+    ma, mb = float(x.mean()), float(y.mean())
+    floor = tol[0] + tol[1] * max(abs(ma), abs(mb))
+    bound = floor
+    if len(x) >= 2 and len(y) >= 2:
+        va, vb = float(x.var(ddof=1)) / len(x), float(y.var(ddof=1)) / len(y)
+        se = math.sqrt(va + vb)
+        if se > 0:
+            den = va**2 / (len(x) - 1) + vb**2 / (len(y) - 1)
+            # Welch-Satterthwaite; the pooled degrees of freedom where the squares underflow
+            df = (va + vb) ** 2 / den if den > 0 else float(len(x) + len(y) - 2)
+            bound = max(floor, float(stats.t.ppf(0.5 + level / 2, df)) * se)
+    return abs(ma - mb) <= bound, bound
+
+
+@dataclass
+class Reproduction:
+    """What ``leaderboard verify --against REFERENCE`` found.
+
+    Attributes:
+        reference: The reference results file.
+        n_records: Valid records in it.
+        bad_lines: Lines that fail their CRC or are not records.
+        pairs: One ``{"controller", "cell", "mode", "seeds", "ok", "details"}`` per
+            (controller, cell) re-run: ``mode`` ``"episode"`` (deterministic across libm
+            paths: every episode within the suite's tolerances) or ``"distribution"`` (chaotic
+            or never measured: every judged metric's seed mean within the Welch interval).
+        machines: ``(reference, here)`` machine records.
+        versions: ``{package: (stored, here)}`` for recorded versions that differ.
+    """
+
+    reference: Path
+    n_records: int
+    bad_lines: int
+    pairs: list[dict[str, Any]] = field(default_factory=list)
+    machines: tuple[Any, Any] = (None, None)
+    versions: dict[str, tuple[str, str]] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        """Every re-run pair reproduces and no line of the reference is bad."""
+        return bool(self.pairs) and all(p["ok"] for p in self.pairs) and not self.bad_lines
+
+    def markdown(self) -> str:
+        """The verdict, per mode, and every pair that did not reproduce."""
+        from haptic_gym.leaderboard.crosscheck import _machine_text
+
+        n_ep = sum(p["seeds"] for p in self.pairs)
+        out = [
+            f"Reproduced {len(self.pairs)} (controller, cell) pairs ({n_ep} episodes) of "
+            f"`{self.reference}` ({self.n_records} records) here.",
+            f"- reference made on {_machine_text(self.machines[0])}; here "
+            f"{_machine_text(self.machines[1])}",
+        ]
+        for k, (old, new) in self.versions.items():
+            out.append(f"- recorded {k} {old}, here {new}")
+        if self.bad_lines:
+            out.append(f"- **{self.bad_lines} line(s) of the reference fail their CRC**")
+        out += ["", "| judged | pairs | reproduced |", "|---|---:|---:|"]
+        for mode, what in (
+            ("episode", "episode by episode (deterministic across libm paths)"),
+            ("distribution", f"by seed mean ({REPRODUCE_LEVEL:.0%} Welch interval; chaotic)"),
+        ):
+            ps = [p for p in self.pairs if p["mode"] == mode]
+            out.append(f"| {what} | {len(ps)} | {sum(p['ok'] for p in ps)} |")
+        bad = [p for p in self.pairs if not p["ok"]]
+        if bad:
+            out += ["", f"**{len(bad)} pair(s) do not reproduce:**"]
+            for p in bad:
+                out.append(f"- `{p['controller']}` {p['cell']} ({p['mode']}):")
+                out += [f"  - {d}" for d in p["details"]]
+        else:
+            out += ["", "Every re-run pair reproduces the reference."]
+        return "\n".join(out)
+
+
+def _judged_metrics(suite: Suite) -> list[str]:
+    """What a chaotic pair is judged on: the gate's and the aggregate score's metrics."""
+    from haptic_gym.leaderboard.scoring import FAILURE_SHARE, scoring_params
+
+    p = scoring_params(suite.scoring)
+    names = [g["metric"] for g in p["gate"]] + [a["metric"] for a in p["aggregate"]]
+    return [m for m in dict.fromkeys(names) if m != FAILURE_SHARE]
+
+
+def judge_pair(
+    ref: Sequence[Mapping[str, Any]],
+    here: Sequence[Mapping[str, Any]],
+    suite: Suite,
+    chaotic: bool,
+) -> tuple[bool, list[str]]:
+    """Judge one (controller, cell): ``ref`` and ``here`` hold its episodes (same seeds).
+
+    Returns:
+        ``(reproduces, details)``, one detail line per disagreement.
+    """
+    from haptic_gym.leaderboard.crosscheck import episode_moves
+
+    details: list[str] = []
+    by_seed = {int(r["seed"]): r for r in here}
+    failed_ref = sorted(int(r["seed"]) for r in ref if _failed(r))
+    failed_here = sorted(s for s, r in by_seed.items() if _failed(r))
+    if failed_ref != failed_here:
+        details.append(f"failed or diverged seeds: reference {failed_ref}, here {failed_here}")
+    if not chaotic:
+        for r in ref:
+            new = by_seed.get(int(r["seed"]))
+            if new is None:
+                details.append(f"seed {r['seed']}: not re-run")
+                continue
+            for m in episode_moves(r, new, suite):
+                a = (r.get("metrics") or {}).get(m)
+                b = (new.get("metrics") or {}).get(m)
+                details.append(f"seed {r['seed']} `{m}`: reference {a!r}, here {b!r}")
+        return not details, details
+    ok_ref = [r for r in ref if not _failed(r)]
+    ok_here = [r for r in here if not _failed(r)]
+    for m in _judged_metrics(suite):
+        a = [_val(r, m) for r in ok_ref]
+        b = [_val(r, m) for r in ok_here]
+        agree, bound = means_agree(a, b, suite.tolerance(m))
+        if not agree:
+            ma = sum(x for x in a if x is not None) / max(len(a), 1)
+            mb = sum(x for x in b if x is not None) / max(len(b), 1)
+            details.append(
+                f"`{m}` seed mean: reference {ma:.6g}, here {mb:.6g} (|difference| "
+                f"{abs(ma - mb):.3g} > {bound:.3g}, over {len(a)} and {len(b)} seeds)"
+            )
+    return not details, details
+
+
+def _failed(rec: Mapping[str, Any]) -> bool:
+    met = rec.get("metrics") or {}
+    return bool(rec.get("error")) or bool(met.get("diverged", 0.0))
+
+
+def _val(rec: Mapping[str, Any], m: str) -> float | None:
+    v = (rec.get("metrics") or {}).get(m)
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+
+
+def verify_against(
+    reference: str | Path,
+    sample: int | None = None,
+    seed: int = 0,
+    suite: str | Suite | None = None,
+    episode_fn: str | EpisodeFn | None = None,
+    jobs: int = 0,
+    controllers: Sequence[str] | None = None,
+) -> Reproduction:
+    """Re-run (controller, cell) pairs of a reference results file here and judge each one:
+    episode by episode where the suite measured the pair deterministic across libm paths, by
+    seed mean where it is chaotic or was never measured (:meth:`Suite.is_chaotic`).
+
+    Args:
+        reference: A results file (``.jsonl`` or ``.jsonl.gz``) or leaderboard folder.
+        sample: How many pairs to re-run, a seeded random sample (``None``: every pair).
+        seed: Seed of the sample.
+        suite: Suite whose tolerances and chaotic pairs apply; default the installed one the
+            records name.
+        episode_fn: The episode function the reference was made with (default the real one).
+        jobs: Worker processes (0: in this process).
+        controllers: Only these controllers' pairs.
+
+    Returns:
+        The :class:`Reproduction`; ``.ok`` is the verdict.
+
+    Raises:
+        FileNotFoundError: if there is no reference file.
+        ValueError: for ``sample < 1``, a reference holding several suites, or nothing to
+            re-run.
+        SuiteError: if the suite cannot be loaded.
+    """
+    from haptic_gym.leaderboard.crosscheck import _machine, load_records, pair_key
+    from haptic_gym.leaderboard.versions import package_versions
+    from haptic_gym.provenance import environment
+
+    if sample is not None and sample < 1:
+        raise ValueError(f"--sample must be >= 1 pair, got {sample}")
+    path = Path(reference)
+    records = sorted(load_records(path), key=record_key)
+    raw = path / RESULTS_FILE if path.is_dir() else path
+    n_lines = sum(1 for ln in _read_lines(raw) if ln.strip())
+    names = {str(r["suite"]) for r in records}
+    if len(names) != 1:
+        raise ValueError(f"a reference holds one suite's records, got {sorted(names) or 'none'}")
+    name = names.pop()
+    st = _suite_for(name, suite)
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for r in records:
+        if controllers is None or r["controller"] in controllers:
+            groups.setdefault(pair_key(r), []).append(r)
+    if not groups:
+        raise ValueError(f"nothing to re-run: no pair of {controllers} in {path}")
+    keys = sorted(groups)
+    if sample is not None:
+        keys = sorted(random.Random(seed).sample(keys, min(sample, len(keys))))
+    res = Reproduction(path, len(records), n_lines - len(records))
+    here_env = environment()
+    res.machines = (_machine(records), here_env.get("machine"))
+    here = package_versions(episode_fn)
+    for k in ("haptic_gym", "source", "mujoco", "numpy", "episode_fn"):
+        for old in sorted({str((r.get("versions") or {}).get(k)) for r in records} - {here[k]}):
+            res.versions[k] = (old, here[k])
+    jobs_list = [_episode(r) for k in keys for r in groups[k]]
+    again: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for new in iter_local(jobs_list, episode_fn, jobs):
+        again.setdefault(pair_key(new), []).append(new)
+    for k in keys:
+        chaotic = st.is_chaotic(*k)
+        ok, details = judge_pair(groups[k], again.get(k, []), st, chaotic)
+        res.pairs.append(
+            {
+                "controller": k[0],
+                "cell": k[1],
+                "mode": "distribution" if chaotic else "episode",
+                "seeds": len(groups[k]),
+                "ok": ok,
+                "details": details,
+            }
+        )
+    return res
+
+
+def _read_lines(path: Path) -> list[bytes]:
+    import gzip
+
+    raw = path.read_bytes()
+    return (gzip.decompress(raw) if path.suffix == ".gz" else raw).split(b"\n")
+
+
+def verify_against_cli_run(
+    reference: str,
+    sample: int | None,
+    seed: int,
+    suite: str | None,
+    episode_fn: str | None,
+    jobs: int,
+    controllers: Sequence[str] | None = None,
+) -> tuple[int, str]:
+    """The exit status and text of ``leaderboard verify --against`` (0 reproduces, 1 does not,
+    2 no file or nothing to re-run)."""
+    try:
+        v = verify_against(reference, sample, seed, suite, episode_fn, jobs, controllers)
+    except (FileNotFoundError, SuiteError, ValueError) as exc:
+        return 2, f"haptic-gym leaderboard verify --against: {exc}"
+    return (0 if v.ok else 1), v.markdown()
+
+
 def verify_cli_run(
     out: str, sample: int, seed: int, suite: str | None, episode_fn: str | None, jobs: int
 ) -> tuple[int, str]:
@@ -243,4 +521,14 @@ def verify_cli_run(
     return (0 if v.ok else 1), v.markdown()
 
 
-__all__: Sequence[str] = ["UNCOMPARED", "Verification", "agrees", "verify_results"]
+__all__: Sequence[str] = [
+    "REPRODUCE_LEVEL",
+    "UNCOMPARED",
+    "Reproduction",
+    "Verification",
+    "agrees",
+    "judge_pair",
+    "means_agree",
+    "verify_against",
+    "verify_results",
+]

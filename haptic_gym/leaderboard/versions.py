@@ -24,11 +24,13 @@ MATCHED_VERSIONS = ("haptic_gym", "source", "mujoco", "numpy", "episode_fn")
 REPORT_ONLY = (
     "leaderboard/aggregate.py",
     "leaderboard/cli.py",
+    "leaderboard/crosscheck.py",
     "leaderboard/figures.py",
     "leaderboard/page.py",
     "leaderboard/report.py",
     "leaderboard/report_text.py",
     "leaderboard/scoring.py",
+    "leaderboard/verify.py",
     "tables.py",
     "plots.py",
 )
