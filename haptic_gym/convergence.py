@@ -78,13 +78,17 @@ SETTINGS: tuple[PhysicsSetting, ...] = (
 )
 
 #: Scored metric -> (relative tolerance, absolute floor in the metric's unit).
+#: The floors are finer than the leaderboard's gate thresholds they guard (violation share
+#: 0.1 %, pulling 1 % of contact ticks, a true-energy deficit of 10 % of ``none``'s, 0.2 mJ and
+#: more in the suite's cells), and ``chatter_share``, which the score ranks by, is compared too.
 TOLERANCES: dict[str, tuple[float, float]] = {
-    "energy_true_min": (0.05, 0.5e-3),  # J
-    "violation_share": (0.05, 0.01),  # share of ticks
-    "violation_impulse": (0.05, 1e-4),  # N·m·s
-    "force_rms_error": (0.05, 0.5),  # N
-    "inversion_share": (0.05, 0.01),  # share of contact ticks
-    "contact_losses": (0.05, 2.0),  # count
+    "energy_true_min": (0.05, 0.05e-3),  # J
+    "violation_share": (0.05, 0.0002),  # share of ticks
+    "violation_impulse": (0.05, 1e-5),  # N·m·s
+    "force_rms_error": (0.05, 0.1),  # N
+    "inversion_share": (0.05, 0.002),  # share of contact ticks
+    "contact_losses": (0.05, 1.0),  # count
+    "chatter_share": (0.05, 0.002),  # share of ticks
 }
 
 
@@ -303,8 +307,8 @@ def _fmt(metric: str, x: float) -> str:
         return f"{x * 1e3:.2f}"
     if metric == "violation_impulse":
         return f"{x * 1e3:.3f}"
-    if metric in ("violation_share", "inversion_share"):
-        return f"{x:.3f}"
+    if metric in ("violation_share", "inversion_share", "chatter_share"):
+        return f"{x:.4f}"
     if metric == "contact_losses":
         return f"{x:.1f}"
     return f"{x:.2f}"
@@ -318,6 +322,7 @@ _HEADS = {
     "force_rms_error": "force RMS err (N)",
     "inversion_share": "pull share",
     "contact_losses": "contact losses",
+    "chatter_share": "chatter share",
 }
 
 

@@ -9,6 +9,11 @@ numbers, with one command::
     ./dev.sh goldens        # = .venv/bin/python tests/golden_cases.py --write
 
 and say in the commit why they moved.
+
+Which of these numbers hold on another machine: all of them, measured. A trajectory of 100
+ticks leaves no time for a last-bit difference of glibc's libm paths to grow (the goldens pass
+under ``GLIBC_TUNABLES=glibc.cpu.hwcaps=-AVX2,-FMA``, the other path, which ``.ci/run`` runs
+them on too), and the suite cases are cells measured deterministic across the two paths.
 """
 
 from __future__ import annotations
@@ -38,11 +43,15 @@ TRAJECTORY_RTOL = 1e-6
 TRAJECTORY_ATOL = {"q": 1e-9, "tau_applied": 1e-7, "energy_true": 1e-9}
 
 #: (controller, scenario, device) cells of the suite-metric goldens: controllers whose metrics
-#: are smooth functions of the physics (the convergence study: within 5 % of RK4×4), 1 s, seed 0.
+#: are smooth functions of the physics (the convergence study: within 5 % of RK4×4), 1 s, seed 0,
+#: and deterministic across glibc's libm paths: under GLIBC_TUNABLES=glibc.cpu.hwcaps=-AVX2,-FMA
+#: every metric agrees to 1e-9 relative. (``prioritized-box`` on approach-hold/weak-j2, a case
+#: until issue 20, is not: its chatter makes the pull share 2.87 % there against 3.11 %, and its
+#: force error 5.39 N against 5.49 N; it was replaced by ``prioritized-active-set``.)
 SUITE_CASES = (
     ("tdpa-sample-time", "approach-hold", "equal"),
     ("tdpa-sample-time", "slide-anisotropic", "weak-j2"),
-    ("prioritized-box", "approach-hold", "weak-j2"),
+    ("prioritized-active-set", "approach-hold", "weak-j2"),
     ("prioritized-box-sampled", "contact-compare", "equal"),
     ("none", "tap", "weak-j2"),
 )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import warnings
 from pathlib import Path
 
@@ -269,13 +270,26 @@ def test_shipped_cards_were_scored_on_the_current_physics() -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.libm
 @pytest.mark.parametrize("name", REQUIRED_AGENTS)
 def test_card_scores_against_the_target_reproduce(name: str) -> None:
     """The card's row for the PC the agent was trained against is what its protocol gives
-    today (``eval-operator NAME --write-card``: seeds 0-2, 2 s), within the tolerances the
-    golden suite metrics use (:data:`haptic_gym.convergence.TOLERANCES`), so that a version
-    bump that moves the traces bitwise passes and a physics change like issue 9's fails."""
-    from haptic_gym.convergence import TOLERANCES
+    today (``eval-operator NAME --write-card``: seeds 0-2, 2 s), so that a version bump that
+    moves the traces bitwise passes and a physics change like issue 9's fails.
+
+    Which numbers are machine-independent is measured, not assumed: these are the episodes of
+    suite-v3's ``agent:NAME/equal/ideal`` cell (seeds 0-2 of its 0-3), and the suite records
+    which (controller, cell) pairs move between glibc's two libm paths (``libm_chaotic``,
+    ``haptic-gym leaderboard crosscheck``). Where the target's pair is deterministic across
+    them, each metric's seed mean must be within the golden tolerances
+    (:data:`haptic_gym.convergence.TOLERANCES`). Where it is chaotic (a last bit grows into
+    another trajectory: ``stressor-prioritized`` against ``prioritized``, 5.4 % apart on
+    ``violation_impulse`` between the two paths), the seed mean may instead lie within the
+    seeds' noise: ``2·sqrt(2)·se``, ``se`` the standard error of today's three seeds, the
+    card's mean taken to have the same spread (the study's rule,
+    :func:`haptic_gym.convergence.within_noise`)."""
+    from haptic_gym.convergence import TOLERANCES, within_noise
+    from haptic_gym.leaderboard.suite import load_suite
     from haptic_gym.operators.training import mean_scores
     from haptic_gym.scenarios import run_episode
 
@@ -283,13 +297,22 @@ def test_card_scores_against_the_target_reproduce(name: str) -> None:
     assert "seeds 0, 1, 2" in card["scores_protocol"]
     assert "duration=2)" in card["scores_protocol"]
     target = card["env"]["controller"]
-    got = mean_scores([run_episode(target, f"agent:{name}", s, None, 2.0) for s in (0, 1, 2)])
+    episodes = [run_episode(target, f"agent:{name}", s, None, 2.0) for s in (0, 1, 2)]
+    got = mean_scores(episodes)
     want = card["scores"][target]
+    suite = load_suite("suite-v3")
+    assert target in suite.libm_chaotic["controllers"], "suite-v3 measured the target"
+    chaotic = suite.is_chaotic(target, f"agent:{name}/equal/ideal")
     checked = [k for k in TOLERANCES if k in want]
     assert {"violation_share", "energy_true_min", "inversion_share"} <= set(checked)
     for k in checked:
         rel, floor = TOLERANCES[k]
-        assert abs(got[k] - want[k]) <= max(rel * abs(want[k]), floor), (name, k, got[k], want[k])
+        if abs(got[k] - want[k]) <= max(rel * abs(want[k]), floor):
+            continue
+        se = float(np.std([e[k] for e in episodes], ddof=1)) / math.sqrt(3)
+        assert chaotic and within_noise(got[k], want[k], se, se), (
+            name, k, got[k], want[k], f"se {se:.3g}", "chaotic" if chaotic else "deterministic"
+        )  # fmt: skip
 
 
 def test_write_card_replaces_the_scores_and_records_the_physics(

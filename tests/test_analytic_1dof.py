@@ -30,6 +30,9 @@ from haptic_gym.device.slider import SLIDER_DAMPING, SLIDER_MASS
 from haptic_gym.loop import TS
 from haptic_gym.world.hand import HandImpedance
 
+#: Expected values come from simulated episodes: .ci/run repeats these on the other libm path.
+pytestmark = pytest.mark.libm
+
 B_DEV = SLIDER_DAMPING
 TOL = 5e-3
 #: Short runs for CI: passivity 0.1 s settling + one 0.5 s period, free response 0.3 s.

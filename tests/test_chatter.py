@@ -19,6 +19,9 @@ import pytest
 
 from haptic_gym.scenarios import run_episode
 
+#: Expected values come from simulated episodes: .ci/run repeats these on the other libm path.
+pytestmark = pytest.mark.libm
+
 PHYSICS = {"integrator": "RK4", "substeps": 1}
 
 

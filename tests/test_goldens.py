@@ -10,6 +10,9 @@ import golden_cases as gc
 import numpy as np
 import pytest
 
+#: Expected values come from simulated episodes: .ci/run repeats these on the other libm path.
+pytestmark = pytest.mark.libm
+
 
 def _load(path):
     if not path.exists():

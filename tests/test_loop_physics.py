@@ -12,6 +12,9 @@ from haptic_gym.passivity import make_controller
 from haptic_gym.world.hand import HandImpedance
 from haptic_gym.world.wall import Wall
 
+#: Expected values come from simulated episodes: .ci/run repeats these on the other libm path.
+pytestmark = pytest.mark.libm
+
 WALL = -0.17
 #: The hand target 60 mm below the wall: the hand (300 N/m) pushes with 18 N.
 TARGET = (0.0, 0.0, WALL - 0.06)

@@ -13,6 +13,9 @@ import pytest
 from haptic_gym.metrics import summarize
 from haptic_gym.scenarios import run_scenario
 
+#: Expected values come from simulated episodes: .ci/run repeats these on the other libm path.
+pytestmark = pytest.mark.libm
+
 SEED = 0
 
 

@@ -24,6 +24,9 @@ from haptic_gym.operators.scripted import PaperProtocol, make_operator
 from haptic_gym.scenarios import PAPER_SCENARIOS, SCRIPTED_SCENARIOS, get_scenario, run_scenario
 from haptic_gym.world.hand import ForceRegulatingHand
 
+#: Expected values come from simulated episodes: .ci/run repeats these on the other libm path.
+pytestmark = pytest.mark.libm
+
 finite = st.floats(-1e3, 1e3, allow_nan=False)
 
 

@@ -21,6 +21,9 @@ from haptic_gym.passivity import list_controllers, make_controller
 from haptic_gym.scenarios import run_scenario
 from haptic_gym.world.wall import Wall
 
+#: Expected values come from simulated episodes: .ci/run repeats these on the other libm path.
+pytestmark = pytest.mark.libm
+
 #: Trace fields whose axes 0 and 1 must stay 0 on the slider (the inert padded axes).
 INERT = ("q", "qdot", "xdot", "f_wall", "f_ref", "v", "tau_ref", "tau_cmd", "tau_applied")
 

@@ -27,6 +27,9 @@ from haptic_gym.zwidth.grid import (
 from haptic_gym.zwidth.sweep import ZwidthResult, run_zwidth
 from haptic_gym.zwidth.testing import fake_boundary
 
+#: Expected values come from simulated episodes: .ci/run repeats these on the other libm path.
+pytestmark = pytest.mark.libm
+
 TS = 2e-4
 FAKE = "haptic_gym.zwidth.testing:fake_point"
 SLOW_FAKE = "haptic_gym.zwidth.testing:slow_fake_point"
