@@ -148,11 +148,6 @@ class SliderDevice(PhysicsSettings):
         self._friction_damping = None if viscous is None else float(viscous) / LEVER**2
         self._apply_damping()
 
-    @property
-    def physical_damping(self) -> float:
-        """The slide's viscous damping without the hand (N·s/m): ``b`` of the analytic bounds."""
-        return self.damping if self._friction_damping is None else self._friction_damping
-
     def set_torque_range(self, limits: tuple[float, float, float]) -> None:
         """MuJoCo-side motor range (N) from the loop's padded limits (axis 2 is the slide); the
         loop saturates first, this is a backstop."""

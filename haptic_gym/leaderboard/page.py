@@ -42,6 +42,7 @@ td.text, th.text { text-align: left; }
 #ranking th[aria-sort="descending"]::after { content: " ▼"; }
 tr.gate-fail td.gate { color: #b00; }
 tr.not-run { color: #888; }
+td.chaotic { background: #f4f0ff; }
 .note { background: #fff3cd; padding: 0.5em; }
 caption { caption-side: bottom; text-align: left; padding-top: 0.5em; font-size: 0.95em; }
 figure { margin: 1em 0; }
@@ -155,18 +156,51 @@ def _poi_table(scores: Scores) -> str:
     )
 
 
+def _chaotic(scores: Scores) -> tuple[dict[str, str], dict[str, set[str]], set[str]]:
+    """``(label -> cell_id, {controller: chaotic cell_ids}, controllers measured)`` from the
+    suite's ``libm_chaotic`` block (empty when the suite never measured it)."""
+    ids = {
+        e.get("label", ""): f"{e['scenario']}/{e['device']}/{e.get('sensing', 'ideal')}"
+        for e in scores.suite.get("entries", [])
+    }
+    block = scores.suite.get("libm_chaotic") or {}
+    chaotic = {c: set(v) for c, v in (block.get("chaotic") or {}).items()}
+    return ids, chaotic, set(block.get("controllers") or chaotic)
+
+
 def _cells_table(scores: Scores) -> str:
     labels = cell_labels(scores)
+    ids, chaotic, measured = _chaotic(scores)
     ths = "".join(f"<th><code>{_e(x)}</code></th>" for x in labels)
     rows = []
     for r in scores.ranking:
         c = r["controller"]
-        vals = [scores.cells.get(c, {}).get(x, {}).get("score") for x in labels]
-        tds = "".join(f"<td>{v.mean:.2f}</td>" if v else "<td>–</td>" for v in vals)
-        rows.append(f'<tr><th class="text"><code>{_e(c)}</code></th>{tds}</tr>')
+        tds = []
+        for x in labels:
+            v = scores.cells.get(c, {}).get(x, {}).get("score")
+            if not v:
+                tds.append("<td>–</td>")
+            elif measured and (c not in measured or ids.get(x) in chaotic.get(c, ())):
+                why = "chaotic across libm paths" if c in measured else "never measured"
+                tds.append(f'<td class="chaotic" title="{why}: judged by its seed mean">'
+                           f"{v.mean:.2f}~</td>")  # fmt: skip
+            else:
+                tds.append(f"<td>{v.mean:.2f}</td>")
+        rows.append(f'<tr><th class="text"><code>{_e(c)}</code></th>{"".join(tds)}</tr>')
+    note = ""
+    if measured:
+        n = sum(len(v) for v in chaotic.values())
+        note = (
+            f"<p>~ marks the {n} (controller, cell) pairs whose episodes move between glibc's "
+            "two libm paths (measured with <code>haptic-gym leaderboard crosscheck</code>, "
+            "recorded in the suite file): their numbers are a property of the cell's seed "
+            "mean and its interval, not of one trajectory, and <code>leaderboard verify "
+            "--against</code> judges them so. Unmarked pairs are deterministic across the two "
+            "paths. A controller the suite never measured is marked everywhere.</p>"
+        )
     return (
-        f'<table id="cells"><thead><tr><th class="text">controller</th>{ths}</tr></thead>'
-        f"<tbody>{''.join(rows)}</tbody></table>"
+        f'{note}<table id="cells"><thead><tr><th class="text">controller</th>{ths}</tr>'
+        f"</thead><tbody>{''.join(rows)}</tbody></table>"
     )
 
 

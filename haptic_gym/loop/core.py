@@ -340,19 +340,10 @@ class HapticLoop:
         on). A buffer that is already large enough is reused, not reallocated."""
         self.trace_buffer.enable(capacity)
 
-    def disable_trace(self) -> None:
-        """Stop recording and free the buffer."""
-        self.trace_buffer.disable()
-
     @property
     def tracing(self) -> bool:
         """Whether ticks are being recorded."""
         return self.trace_buffer.buf is not None
-
-    @property
-    def trace_overflow(self) -> bool:
-        """A tick ran with the trace buffer full (its row was dropped)."""
-        return self.trace_buffer.overflow
 
     @property
     def trace(self) -> dict[str, np.ndarray]:
