@@ -15,6 +15,7 @@ import numpy as np
 from haptic_gym.passivity.base import DIRECTION_EPS, FORCE_CEILING, VV_REST, PassivityController
 
 _INF = math.inf
+_FLOAT_MAX = 1.7976931348623157e308  # sys.float_info.max
 
 
 def sampled_damper_cap(mass: float, ts: float) -> tuple[float, float]:
@@ -27,6 +28,37 @@ def sampled_damper_cap(mass: float, ts: float) -> tuple[float, float]:
     if not (isinstance(mass, (int, float)) and math.isfinite(mass) and mass > 0):
         raise ValueError(f"mass must be a finite inertia > 0 (port units), got {mass!r}")
     return float(mass), 2.0 * float(mass) / ts
+
+
+def _stage1_near_rest(ts: float, ff: float, fv: float, e: float) -> tuple[float, float, float]:
+    """The paper's stage 1 where ``0 < vᵀFv <= VV_REST`` (``|F v| < 1e-15``; ``f·v != 0``).
+
+    The same law as above the threshold, ``α = min(-E/(Ts vᵀFv), α_MAX)`` with
+    ``α_MAX = 1/|p|``, written in ``r = α|p| = min(1, -E/(Ts |f·v|))`` so that nothing divides
+    by ``vᵀFv`` (which may underflow to 0): the command is ``(1 - sign(p)·r)·f_ref`` and the
+    stage dissipates ``r·Ts·|f·v|`` (at most ``Ts·1e-15·|f_ref|``). Saturated (``r = 1``,
+    whenever the demand exceeds ``Ts·|f·v|``) and moving along the force, the command is 0, as
+    in exact arithmetic: skipping the stage here would leave ``f_ref`` whole while stage 2
+    still projects ``v`` off it, and ``α_o·p·f_ref`` then pushes an axis at its limit out of the
+    box. Unsaturated, the whole demand is paid (``E_res = 0``). An ``α`` beyond float64 (only
+    for ``|f·v| < 5.6e-309·fᵀf``) is reported as the largest float.
+
+    Returns:
+        ``(α, scale of f_ref, dissipated)``.
+    """
+    afv = abs(fv)
+    t = ts * afv
+    if -e >= t:
+        r = 1.0
+        diss = t
+    else:  # t > -e > 0
+        r = -e / t
+        diss = -e
+    a = r * ff / afv
+    if a > _FLOAT_MAX:
+        a = _FLOAT_MAX
+    s = 1.0 - r if fv > 0.0 else 1.0 + r
+    return a, s, diss
 
 
 class NoController(PassivityController):
@@ -185,18 +217,25 @@ class Prioritized(PassivityController):
     ``α_oMAX = min_i f_max_i / |v_o,i|`` (the paper's ratio, with the absolute value it needs
     to be a bound).
 
+    Stage 1 acts whenever ``vᵀFv > 0`` as the paper says, also below ``VV_REST`` (there in the
+    form of :func:`_stage1_near_rest`, which divides by ``f·v`` instead of ``vᵀFv``).
+
     Both bounds look at each stage on its own, not at the total command. When ``f_ref·v > 0`` the
-    first stage shrinks ``f_ref``, so the command stays in the box; when ``f_ref·v < 0`` (possible
-    once residual energy carries over, e.g. with the displacement observer) the first stage adds
-    to ``f_ref``, up to ``2·f_ref``, and the command can leave the box. ``prioritized-box``
-    closes that gap.
+    first stage shrinks ``f_ref``, so the command stays in the box (either stage 1 pays the whole
+    demand, or it saturates at ``0`` and stage 2 adds at most ``f_max_i`` on each axis); when
+    ``f_ref·v < 0`` (possible once residual energy carries over, e.g. with the displacement
+    observer) the first stage adds to ``f_ref``, up to ``2·f_ref``, and the command can leave the
+    box. ``prioritized-box`` closes that gap.
     """
 
     name = "prioritized"
     summary = "the paper: dissipate along f_ref (|d|<=|f_ref|), residual on (I-F)v, per-axis bound"
+    #: Stage 1 also acts below ``VV_REST``, on every ``f·v != 0`` (:func:`_stage1_near_rest`).
+    #: Read by the shared ``_kn``; the box PCs set it False, as their ``_k3`` keeps the skip.
+    _near_rest_law = True
 
     def _k3(self, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
-        # Written out in floats, no sub-calls: this is the 5 kHz fast path.
+        # Written out in floats, no sub-calls but on the near-rest branch: the 5 kHz fast path.
         ts = self.ts
         ff = f0 * f0 + f1 * f1 + f2 * f2
         vv = v0 * v0 + v1 * v1 + v2 * v2
@@ -217,6 +256,10 @@ class Prioritized(PassivityController):
                     s = 0.0
                 c0, c1, c2 = s * f0, s * f1, s * f2
                 diss = ts * a * vfv
+                e += diss
+            elif fv != 0.0:  # v'Fv > 0 below VV_REST: the same law, no division by v'Fv
+                a, s, diss = _stage1_near_rest(ts, ff, fv, e)
+                c0, c1, c2 = s * f0, s * f1, s * f2
                 e += diss
             o0, o1, o2 = v0 - p * f0, v1 - p * f1, v2 - p * f2
         if e >= 0.0:
@@ -249,6 +292,10 @@ class Prioritized(PassivityController):
                 a = min(-e / (ts * vfv), self._amax_high_n(ff, fv, p, f, m))
                 c = max(0.0, 1.0 - a * p) * f
                 diss = ts * a * vfv
+                e += diss
+            elif fv != 0.0 and self._near_rest_law:  # as in _k3
+                a, s, diss = _stage1_near_rest(ts, ff, fv, e)
+                c = s * f
                 e += diss
             o = v - p * f
         else:
@@ -304,6 +351,8 @@ class PrioritizedBox(Prioritized):
 
     name = "prioritized-box"
     summary = "ours: prioritized, with exact ratio-test bounds on the total command (box, no pull)"
+    #: Stage 1 skipped at ``vᵀFv <= VV_REST``: the ratio test on the total command keeps the box.
+    _near_rest_law = False
     #: Damping cap of both stages (port units); none here, see ``prioritized-box-sampled``.
     alpha_cap = _INF
 

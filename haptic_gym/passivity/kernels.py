@@ -112,6 +112,7 @@ if (
         f"{_active_set_mod.FREE_PULL_EPS}, {_qp_mod.PULL_ROUNDING}); update kernels.py"
     )
 _INF = math.inf
+_FLOAT_MAX = 1.7976931348623157e308  # sys.float_info.max, as controllers._FLOAT_MAX
 
 #: Kernel id of each built-in PC (append only: ids are frozen into compiled callers).
 PC_IDS: dict[str, int] = {
@@ -223,6 +224,21 @@ def _prioritized(ts, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
                 s = 0.0
             c0, c1, c2 = s * f0, s * f1, s * f2
             diss = ts * a * vfv
+            e += diss
+        elif fv != 0.0:  # controllers._stage1_near_rest, written out
+            afv = abs(fv)
+            t = ts * afv
+            if -e >= t:
+                r = 1.0
+                diss = t
+            else:
+                r = -e / t
+                diss = -e
+            a = r * ff / afv
+            if a > _FLOAT_MAX:
+                a = _FLOAT_MAX
+            s = 1.0 - r if fv > 0.0 else 1.0 + r
+            c0, c1, c2 = s * f0, s * f1, s * f2
             e += diss
         o0, o1, o2 = v0 - p * f0, v1 - p * f1, v2 - p * f2
     if e >= 0.0:
