@@ -8,6 +8,7 @@ are about the compiled code itself skip.
 """
 
 import copy
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -48,6 +49,12 @@ EXTRA = {
 #: empty: every built-in PC has a kernel form, the geometry PCs included).
 NO_KERNEL_YET = ()
 KERNEL_PCS = tuple(n for n in BUILTIN if n not in NO_KERNEL_YET)
+
+
+def _seed(name: str, kw: dict, *extra: str) -> int:
+    """A seed from the case's name and options, the same in every process (``hash`` of a
+    string is salted per process, which drew other ticks on every run)."""
+    return zlib.crc32(repr((name, sorted(kw.items()), *extra)).encode())
 
 
 def _controllers():
@@ -134,7 +141,7 @@ def _edge_tick(rng):
 def test_dissipate_kernel_matches_python_on_edge_ticks(name, kw):
     pc = make_controller(name, **kw)
     pc_id, params, _ = K.kernel_spec(pc)
-    rng = np.random.default_rng(abs(hash((name, tuple(kw.items())))) % 2**32)
+    rng = np.random.default_rng(_seed(name, kw))
     out = np.full(K.OUT_SIZE, np.nan)
     for i in range(3000 if name != "qp" else 1500):
         f, v, e, m = _edge_tick(rng)
@@ -494,7 +501,7 @@ def test_geometry_kernels_match_python_on_edge_ticks(name, kw):
     (kernel_spec after set_geometry): the kernel decides what Python decides."""
     pc = make_controller(name, **kw)
     ref = make_controller(name, **kw)  # the same PC with g = f_ref: does g change anything?
-    rng = np.random.default_rng(abs(hash((name, tuple(kw.items()), "geometry"))) % 2**32)
+    rng = np.random.default_rng(_seed(name, kw, "geometry"))
     out = np.full(K.OUT_SIZE, np.nan)
     changed = 0
     for i in range(3000 if name != "qp" else 1500):
