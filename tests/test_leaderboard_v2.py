@@ -48,7 +48,7 @@ def test_suite_v2_holds_both_sensings_every_shipped_agent_and_the_converged_phys
 
     v2 = load_suite("suite-v2")
     assert v2.version == 2 and v2.sensings == ("ideal", "realistic")
-    assert v2.name == DEFAULT_SUITE and {e.seeds for e in v2.entries} == {(0, 1)}
+    assert {e.seeds for e in v2.entries} == {(0, 1)}
     assert dict(v2.physics) == {"integrator": "RK4", "substeps": 1}
     labels = [e.label for e in v2.entries]
     assert len(labels) == len(set(labels)) == 2 * 22  # 12 scripted, 7 agents, 3 paper
@@ -68,6 +68,27 @@ def test_suite_v2_holds_both_sensings_every_shipped_agent_and_the_converged_phys
     assert paper == {("paper-exp1", "equal"), ("paper-exp2", "weak-j2"), ("paper-exp3", "equal")}
     # v0 and v1 still load, with one preset each
     assert load_suite("suite-v0").sensings == load_suite("suite-v1").sensings == ("ideal",)
+
+
+def test_suite_v3_is_suite_v2_with_four_seeds_and_its_chaotic_pairs_measured():
+    """suite-v3 (the default since issue 20) changes nothing but the seeds, and records which
+    pairs move between libm paths for every built-in PC (leaderboard crosscheck)."""
+    from haptic_gym.passivity import list_controllers
+
+    v2, v3 = load_suite("suite-v2"), load_suite("suite-v3")
+    assert v3.name == DEFAULT_SUITE and v3.version == 3
+    assert {e.seeds for e in v3.entries} == {(0, 1, 2, 3)}
+    strip = [(e.scenario, e.device, e.duration, e.sensing) for e in v2.entries]
+    assert strip == [(e.scenario, e.device, e.duration, e.sensing) for e in v3.entries]
+    assert (v2.physics, v2.scoring, v2.tolerances) == (v3.physics, v3.scoring, v3.tolerances)
+    assert len(v3.episodes(list_controllers())) == 1760
+    block = v3.libm_chaotic
+    assert set(block["controllers"]) == set(list_controllers())
+    assert block["pairs_compared"] == 10 * 44
+    cells = {e.cell_id for e in v3.entries}
+    assert all(set(v) <= cells for v in block["chaotic"].values())
+    libm = {m["libm_path"] for m in block["machines"]}
+    assert libm == {"fma", "sse2"}, block["machines"]
     assert load_suite("suite-v0").physics == {}
 
 
@@ -275,7 +296,7 @@ def test_cli_parses_the_partial_run_options():
 
 def test_a_partial_run_that_cannot_be_made_is_refused_with_the_reason(tmp_path, capsys):
     for argv, why in [
-        (["--cells", "nope"], "--cells 'nope' selects no cell of suite-v2; its cells: "),
+        (["--cells", "nope"], "--cells 'nope' selects no cell of suite-v3; its cells: "),
         (["--duration", "0.005"], "duration must be a whole number of 4 ms operator steps"),
     ]:
         assert _main(["leaderboard", *argv, "--out", str(tmp_path), "--episode-fn", FAKE]) == 2

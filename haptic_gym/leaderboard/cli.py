@@ -246,7 +246,7 @@ def add_leaderboard_parser(sub: argparse._SubParsersAction) -> argparse.Argument
         "--against",
         metavar="REFERENCE",
         help="a reference results file (.jsonl or .jsonl.gz, e.g. the committed "
-        "docs/results/suite-v3.jsonl.gz) to reproduce here, instead of DIR",
+        "docs/reference/suite-v3.jsonl.gz) to reproduce here, instead of DIR",
     )
     v.add_argument(
         "--controllers",

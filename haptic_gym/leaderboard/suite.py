@@ -24,9 +24,10 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-#: The suite ``haptic-gym leaderboard`` runs unless told otherwise (suite-v2: its default run
-#: fits the 5-minute budget on 2 cores; docs/leaderboard.md, "Time budget").
-DEFAULT_SUITE = "suite-v2"
+#: The suite ``haptic-gym leaderboard`` runs unless told otherwise: suite-v3, suite-v2 with four
+#: seeds a cell, so that its ranking and gate verdicts hold on both of glibc's libm paths
+#: (docs/leaderboard.md, "Numbers on another machine" and "Time budget").
+DEFAULT_SUITE = "suite-v3"
 
 _ENTRY_KEYS = {"scenario", "device", "duration_s", "seeds"}
 _ENTRY_OPTIONAL = {"note", "sensing"}
