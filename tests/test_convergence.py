@@ -48,6 +48,7 @@ def test_tolerance_and_noise_verdicts() -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.libm
 def test_default_physics_passes_the_gate_and_euler_does_not() -> None:
     """A CI-sized cut of the study (``haptic-gym bench convergence`` runs the whole suite):
     one suite cell, two seeds, 1 s, the controllers whose numbers the first wave's physics got

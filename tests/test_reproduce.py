@@ -25,7 +25,7 @@ from haptic_gym.leaderboard.suite import load_suite, suite_path
 from haptic_gym.leaderboard.verify import means_agree, verify_against
 
 FAKE = "haptic_gym.leaderboard.testing:fake_episode"
-REFERENCE = Path(__file__).resolve().parent.parent / "docs" / "results" / "suite-v3.jsonl.gz"
+REFERENCE = Path(__file__).resolve().parent.parent / "docs" / "reference" / "suite-v3.jsonl.gz"
 
 
 def _main(argv: list[str]) -> int:
@@ -200,15 +200,17 @@ def test_a_reference_line_with_a_broken_crc_fails_the_verification(tmp_path):
 @pytest.mark.libm
 @pytest.mark.skipif(not REFERENCE.exists(), reason="the committed reference is missing")
 def test_the_committed_reference_reproduces_here():
-    """Real episodes: a deterministic pair and a chaotic one of the README's leaderboard, re-run
-    on this machine and libm path, judged as ``verify --against`` judges them."""
+    """Real episodes: a pair of the README's leaderboard that is deterministic across libm
+    paths and a chaotic one, re-run on this machine and libm path and judged as ``verify
+    --against`` judges them (``.ci/run`` runs this on both paths)."""
     suite = load_suite("suite-v3")
     chaotic = suite.libm_chaotic["chaotic"]
-    assert chaotic, "suite-v3 records which pairs are chaotic (leaderboard crosscheck)"
-    for controller, cell in (
-        ("prioritized-active-set", "tap/weak-j2/ideal"),
-        ("reference-direction", "approach-hold/equal/ideal"),
-    ):
-        assert suite.is_chaotic(controller, cell) == (cell in chaotic.get(controller, []))
-    v = verify_against(REFERENCE, controllers=["prioritized-active-set"], sample=1, seed=0)
+    det = ("prioritized-active-set", "tap/weak-j2/ideal")
+    cha = ("reference-direction", "approach-hold/equal/ideal")
+    assert not suite.is_chaotic(*det) and suite.is_chaotic(*cha), chaotic
+    v = verify_against(REFERENCE, pairs=[det, cha])
     assert v.ok, v.markdown()
+    assert {(p["controller"], p["cell"], p["mode"]) for p in v.pairs} == {
+        (*det, "episode"),
+        (*cha, "distribution"),
+    }

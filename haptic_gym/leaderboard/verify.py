@@ -410,6 +410,7 @@ def verify_against(
     episode_fn: str | EpisodeFn | None = None,
     jobs: int = 0,
     controllers: Sequence[str] | None = None,
+    pairs: Sequence[tuple[str, str]] | None = None,
 ) -> Reproduction:
     """Re-run (controller, cell) pairs of a reference results file here and judge each one:
     episode by episode where the suite measured the pair deterministic across libm paths, by
@@ -424,6 +425,7 @@ def verify_against(
         episode_fn: The episode function the reference was made with (default the real one).
         jobs: Worker processes (0: in this process).
         controllers: Only these controllers' pairs.
+        pairs: Only these ``(controller, "scenario/device/sensing")`` pairs.
 
     Returns:
         The :class:`Reproduction`; ``.ok`` is the verdict.
@@ -450,9 +452,13 @@ def verify_against(
     name = names.pop()
     st = _suite_for(name, suite)
     groups: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    wanted = None if pairs is None else {tuple(p) for p in pairs}
     for r in records:
-        if controllers is None or r["controller"] in controllers:
-            groups.setdefault(pair_key(r), []).append(r)
+        k = pair_key(r)
+        if (controllers is None or r["controller"] in controllers) and (
+            wanted is None or k in wanted
+        ):
+            groups.setdefault(k, []).append(r)
     if not groups:
         raise ValueError(f"nothing to re-run: no pair of {controllers} in {path}")
     keys = sorted(groups)
