@@ -41,6 +41,22 @@ SCORED_METRICS = (
 )
 
 
+#: Metrics that are not compared (they measure the machine, not the episode).
+UNCOMPARED = frozenset({"wall_time_s"})
+
+
+def agrees(a: float | None, b: float | None, tol: tuple[float, float]) -> bool:
+    """Whether a stored value ``a`` and a re-run value ``b`` agree within ``tol = (abs, rel)``.
+
+    ``None`` (a non-finite value in the results file) agrees only with ``None``.
+    """
+    if a is None or b is None:
+        return a is None and b is None
+    if not (math.isfinite(a) and math.isfinite(b)):
+        return a == b
+    return abs(a - b) <= tol[0] + tol[1] * max(abs(a), abs(b))
+
+
 def load_records(path: str | Path) -> list[dict[str, Any]]:
     """The valid records of a results file: a leaderboard folder, a ``.jsonl`` or a
     ``.jsonl.gz`` (the committed reference); lines failing their CRC are left out.
@@ -74,8 +90,6 @@ def episode_moves(
 ) -> list[str]:
     """The metrics on which two runs of one episode disagree beyond the suite's tolerance
     (``"error"`` if one raised and the other did not)."""
-    from haptic_gym.leaderboard.verify import UNCOMPARED, agrees
-
     if bool(a.get("error")) != bool(b.get("error")):
         return ["error"]
     am, bm = a.get("metrics") or {}, b.get("metrics") or {}
@@ -343,7 +357,9 @@ def write_suite_block(check: CrossCheck, path: str | Path) -> None:
 
 __all__ = [
     "SCORED_METRICS",
+    "UNCOMPARED",
     "CrossCheck",
+    "agrees",
     "compare_runs",
     "episode_moves",
     "load_records",

@@ -22,25 +22,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from haptic_gym.leaderboard.crosscheck import (
+    UNCOMPARED,
+    _machine,
+    _machine_text,
+    agrees,
+    episode_moves,
+    load_records,
+    pair_key,
+)
 from haptic_gym.leaderboard.episode import EpisodeFn
 from haptic_gym.leaderboard.pool import iter_local
 from haptic_gym.leaderboard.store import RESULTS_FILE, ResultsStore, record_key
 from haptic_gym.leaderboard.suite import Suite, SuiteError, load_suite
-
-#: Metrics that are not compared (they measure the machine, not the episode).
-UNCOMPARED = frozenset({"wall_time_s"})
-
-
-def agrees(a: float | None, b: float | None, tol: tuple[float, float]) -> bool:
-    """Whether a stored value ``a`` and a re-run value ``b`` agree within ``tol = (abs, rel)``.
-
-    ``None`` (a non-finite value in the results file) agrees only with ``None``.
-    """
-    if a is None or b is None:
-        return a is None and b is None
-    if not (math.isfinite(a) and math.isfinite(b)):
-        return a == b
-    return abs(a - b) <= tol[0] + tol[1] * max(abs(a), abs(b))
 
 
 @dataclass
@@ -306,8 +300,6 @@ class Reproduction:
 
     def markdown(self) -> str:
         """The verdict, per mode, and every pair that did not reproduce."""
-        from haptic_gym.leaderboard.crosscheck import _machine_text
-
         n_ep = sum(p["seeds"] for p in self.pairs)
         out = [
             f"Reproduced {len(self.pairs)} (controller, cell) pairs ({n_ep} episodes) of "
@@ -357,8 +349,6 @@ def judge_pair(
     Returns:
         ``(reproduces, details)``, one detail line per disagreement.
     """
-    from haptic_gym.leaderboard.crosscheck import episode_moves
-
     details: list[str] = []
     by_seed = {int(r["seed"]): r for r in here}
     failed_ref = sorted(int(r["seed"]) for r in ref if _failed(r))
@@ -436,7 +426,6 @@ def verify_against(
             re-run.
         SuiteError: if the suite cannot be loaded.
     """
-    from haptic_gym.leaderboard.crosscheck import _machine, load_records, pair_key
     from haptic_gym.leaderboard.versions import package_versions
     from haptic_gym.provenance import environment
 
