@@ -3,6 +3,13 @@
 Where the simulation disagrees with the paper the test asserts what we observe and says
 ``DISAGREES WITH THE PAPER`` in its docstring; the README explains each (section "Paper
 claims"). Nothing was tuned to make a claim hold.
+
+Which numbers are machine-independent: the claims are qualitative (a share above or at zero, a
+ratio above one, one PC against another, an ordering of joints) on seed 0, and the paper's PCs
+chatter, so their single trajectories differ between glibc's libm paths (prioritized's largest
+stage-1 damping in Exp. 3: 2.3e5 against 2.2e4). Every assertion here holds on both paths
+(``.ci/run`` runs this file under ``GLIBC_TUNABLES=glibc.cpu.hwcaps=-AVX2,-FMA`` too); a
+threshold that held on one path only (an absolute bound on α_o) was made relative.
 """
 
 from functools import cache
@@ -240,8 +247,12 @@ def test_paper_exp3_orthogonal_stage_and_joint_load_disagree():
     peaks are at the device's capacity (the reference itself is scaled into the box), so
     "norm-limited excessively stresses each joint" does not show."""
     nl, pr = measures("norm-limited", 3), measures("prioritized", 3)
-    # the second stage never acts: its damping is rounding residue (< 1e-9 of norm-limited's)
-    assert paper("prioritized", 3)["alpha_o"].max() < 1e-6
+    # the second stage never acts: its damping is rounding residue, below 1e-8 of the first
+    # stage's largest. Measured on the two libm paths, a chaotic trajectory each: α_o at most
+    # 3.3e-7 against α up to 2.3e5 (FMA), 1.4e-5 against 2.2e4 (the non-FMA path), so an
+    # absolute bound on α_o (it was 1e-6) held on one machine only.
+    tr = paper("prioritized", 3)
+    assert tr["alpha_o"].max() < 1e-8 * tr["alpha"].max()
     assert pr["ortho_share"] < 1e-9 and pr["ortho_enter_exit"] < 1e-9  # rounding only
     assert nl["ortho_share"] > 0.01
     assert nl["ortho_enter_exit"] > nl["ortho_hold"]
