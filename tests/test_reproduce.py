@@ -185,6 +185,19 @@ def test_a_reference_reproduces_and_a_tampered_cell_is_caught(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "1 pair(s) do not reproduce" in out and "`tdpa` tap/weak-j2/ideal" in out
     assert _main([*argv, "--controllers", "prioritized-box"]) == 0
+    capsys.readouterr()
+
+    # a forged gate pass in a chaotic cell: its violations set to zero. The seeds' spread is
+    # wide enough to hide a move of the mean, but the gate verdict may not flip (none did
+    # between the two libm paths), so it is caught
+    def clean(m, rec):
+        m["violation_share"] = 0.0
+
+    ref3 = _run(tmp_path / "ref3")
+    _edit(ref3, _is("tdpa", "tap"), clean)
+    v = verify_against(ref3, suite=suite, episode_fn=FAKE, pairs=[("tdpa", "tap/weak-j2/ideal")])
+    (bad,) = v.pairs
+    assert not bad["ok"] and bad["details"][0].startswith("gate check `limits`: passes in the")
     assert _main([*argv[:3], str(tmp_path / "nope.jsonl.gz")]) == 2
     assert _main(["leaderboard", "verify"]) == 2  # neither DIR nor --against
 

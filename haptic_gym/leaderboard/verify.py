@@ -338,18 +338,49 @@ def _judged_metrics(suite: Suite) -> list[str]:
     return [m for m in dict.fromkeys(names) if m != FAILURE_SHARE]
 
 
+def _gate_checks(
+    recs: Sequence[Mapping[str, Any]], suite: Suite, refs: Mapping[str, Mapping[str, float]]
+) -> set[str]:
+    """The gate checks one pair's seeds fail (:func:`.scoring.gate_failures` on their means;
+    ``refs``: the cell means of the controllers a relative check is measured against)."""
+    from haptic_gym.leaderboard.scoring import FAILURE_SHARE, gate_failures, scoring_params
+
+    gate = [g for g in scoring_params(suite.scoring)["gate"] if g["metric"] != FAILURE_SHARE]
+    ok = [r for r in recs if not _failed(r)]
+    means: dict[str, float] = {}
+    for g in gate:
+        vals = [v for v in (_val(r, g["metric"]) for r in ok) if v is not None]
+        means[g["metric"]] = sum(vals) / len(vals) if vals else math.nan
+    ref_cells = {c: {"cell": dict(v)} for c, v in refs.items()}
+    return {f["check"] for f in gate_failures({"cell": means}, gate, ref_cells)}
+
+
 def judge_pair(
     ref: Sequence[Mapping[str, Any]],
     here: Sequence[Mapping[str, Any]],
     suite: Suite,
     chaotic: bool,
+    gate_refs: Mapping[str, Mapping[str, float]] | None = None,
 ) -> tuple[bool, list[str]]:
     """Judge one (controller, cell): ``ref`` and ``here`` hold its episodes (same seeds).
+
+    A chaotic pair must also keep its gate verdict: every check of the suite's gate (on the
+    seed means; a relative check against ``gate_refs``, the reference's cell means of the
+    controller it names) fails in both or in neither. The crosscheck found no gate verdict that
+    moves between libm paths, so a flipped one says the numbers were changed.
 
     Returns:
         ``(reproduces, details)``, one detail line per disagreement.
     """
     details: list[str] = []
+    if chaotic:
+        refs = dict(gate_refs or {})
+        was, now = _gate_checks(ref, suite, refs), _gate_checks(here, suite, refs)
+        for check in sorted(was ^ now):
+            details.append(
+                f"gate check `{check}`: {'fails' if check in was else 'passes'} in the reference, "
+                f"{'fails' if check in now else 'passes'} here"
+            )
     by_seed = {int(r["seed"]): r for r in here}
     failed_ref = sorted(int(r["seed"]) for r in ref if _failed(r))
     failed_here = sorted(s for s, r in by_seed.items() if _failed(r))
@@ -464,9 +495,24 @@ def verify_against(
     again: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for new in iter_local(jobs_list, episode_fn, jobs):
         again.setdefault(pair_key(new), []).append(new)
+    from haptic_gym.leaderboard.scoring import scoring_params
+
+    rel = {g["relative_to"] for g in scoring_params(st.scoring)["gate"] if g.get("relative_to")}
+    by_pair: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for r in records:
+        if r["controller"] in rel:
+            by_pair.setdefault(pair_key(r), []).append(r)
     for k in keys:
         chaotic = st.is_chaotic(*k)
-        ok, details = judge_pair(groups[k], again.get(k, []), st, chaotic)
+        gate_refs = {}
+        for c in rel:
+            ok_r = [r for r in by_pair.get((c, k[1]), []) if not _failed(r)]
+            gate_refs[c] = {
+                m: sum(v for v in vals) / len(vals)
+                for m in _judged_metrics(st)
+                if (vals := [x for x in (_val(r, m) for r in ok_r) if x is not None])
+            }
+        ok, details = judge_pair(groups[k], again.get(k, []), st, chaotic, gate_refs)
         res.pairs.append(
             {
                 "controller": k[0],
