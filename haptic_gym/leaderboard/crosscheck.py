@@ -58,8 +58,14 @@ def agrees(a: float | None, b: float | None, tol: tuple[float, float]) -> bool:
 
 
 def load_records(path: str | Path) -> list[dict[str, Any]]:
+    """The valid records of a results file (:func:`read_results` without the bad-line count)."""
+    return read_results(path)[0]
+
+
+def read_results(path: str | Path) -> tuple[list[dict[str, Any]], int]:
     """The valid records of a results file: a leaderboard folder, a ``.jsonl`` or a
-    ``.jsonl.gz`` (the committed reference); lines failing their CRC are left out.
+    ``.jsonl.gz`` (the committed reference), and how many lines were left out (not records, or
+    failing their CRC). The file is read once and never rewritten.
 
     Raises:
         FileNotFoundError: if there is no such file.
@@ -75,8 +81,10 @@ def load_records(path: str | Path) -> list[dict[str, Any]]:
         with tempfile.TemporaryDirectory() as tmp:
             plain = Path(tmp) / RESULTS_FILE
             plain.write_bytes(gzip.decompress(p.read_bytes()))
-            return ResultsStore(plain).load(repair=False)
-    return ResultsStore(p).load(repair=False)
+            store = ResultsStore(plain)
+            return store.load(repair=False), store.repaired
+    store = ResultsStore(p)
+    return store.load(repair=False), store.repaired
 
 
 def pair_key(rec: Mapping[str, Any]) -> tuple[str, str]:
@@ -364,6 +372,7 @@ __all__ = [
     "episode_moves",
     "load_records",
     "pair_key",
+    "read_results",
     "shift_in_halfwidths",
     "write_suite_block",
 ]

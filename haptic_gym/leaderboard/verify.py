@@ -28,8 +28,8 @@ from haptic_gym.leaderboard.crosscheck import (
     _machine_text,
     agrees,
     episode_moves,
-    load_records,
     pair_key,
+    read_results,
 )
 from haptic_gym.leaderboard.episode import EpisodeFn
 from haptic_gym.leaderboard.pool import iter_local
@@ -463,9 +463,8 @@ def verify_against(
     if sample is not None and sample < 1:
         raise ValueError(f"--sample must be >= 1 pair, got {sample}")
     path = Path(reference)
-    records = sorted(load_records(path), key=record_key)
-    raw = path / RESULTS_FILE if path.is_dir() else path
-    n_lines = sum(1 for ln in _read_lines(raw) if ln.strip())
+    loaded, bad_lines = read_results(path)
+    records = sorted(loaded, key=record_key)
     names = {str(r["suite"]) for r in records}
     if len(names) != 1:
         raise ValueError(f"a reference holds one suite's records, got {sorted(names) or 'none'}")
@@ -484,7 +483,7 @@ def verify_against(
     keys = sorted(groups)
     if sample is not None:
         keys = sorted(random.Random(seed).sample(keys, min(sample, len(keys))))
-    res = Reproduction(path, len(records), n_lines - len(records))
+    res = Reproduction(path, len(records), bad_lines)
     here_env = environment()
     res.machines = (_machine(records), here_env.get("machine"))
     here = package_versions(episode_fn)
@@ -524,13 +523,6 @@ def verify_against(
             }
         )
     return res
-
-
-def _read_lines(path: Path) -> list[bytes]:
-    import gzip
-
-    raw = path.read_bytes()
-    return (gzip.decompress(raw) if path.suffix == ".gz" else raw).split(b"\n")
 
 
 def verify_against_cli_run(
