@@ -7,7 +7,6 @@ import pytest
 
 from haptic_gym.envs.bench import drop_test
 from haptic_gym.loop import DEFAULT_INTEGRATOR, DEFAULT_SUBSTEPS, TRACE_FIELDS, HapticLoop
-from haptic_gym.loop import kernel as loop_kernel
 from haptic_gym.passivity import make_controller
 from haptic_gym.world.hand import HandImpedance
 from haptic_gym.world.wall import Wall
@@ -179,7 +178,7 @@ def test_geometry_pc_never_pulls_in_the_walls_frame(port: str) -> None:
         out[name] = (loop.trace, loop.tick_kind)
     tr, kind = out["prioritized-active-set"]
     # a PC that reads the geometry has a kernel: the compiled tick hands it g and M too
-    assert kind == ("compiled" if loop_kernel.AVAILABLE else "python")
+    assert kind == "compiled"
     c = tr["contact"]
     assert c.mean() > 0.5
     pull = (tr["f_cmd_cart"][:, 2] < -1e-9) & c
@@ -189,21 +188,6 @@ def test_geometry_pc_never_pulls_in_the_walls_frame(port: str) -> None:
     box, _ = out["prioritized-box"]
     if port == "joint":
         assert ((box["f_cmd_cart"][:, 2] < -1e-9) & box["contact"]).sum() > 0
-
-
-def test_without_numba_the_python_tick_runs_and_says_so_once(monkeypatch) -> None:
-    from haptic_gym.loop import core, kernel
-
-    monkeypatch.setattr(kernel, "AVAILABLE", False)
-    monkeypatch.setattr(core, "_SAID", False)
-    loop = HapticLoop(make_controller("prioritized-box"), wall=Wall(height=WALL, active=True))
-    assert loop.tick_kind == "python"
-    with pytest.warns(RuntimeWarning, match=r"haptic-gym\[fast\]") as rec:
-        loop.run(20)
-        loop.run(20)
-    assert len(rec) == 1
-    with pytest.raises(ValueError, match="numba"):
-        HapticLoop(make_controller("none"), tick="compiled")
 
 
 class _Broken:

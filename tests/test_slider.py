@@ -102,12 +102,15 @@ def test_lateral_actions_are_ignored_and_cost_nothing() -> None:
     assert o_lat[0] == 0.0 and o_lat[1] == 0.0 and o_lat[2] < -0.15
 
 
-def test_the_loop_defaults_to_the_slider_motor_and_refuses_a_compiled_tick() -> None:
+def test_the_loop_defaults_to_the_slider_motor_and_runs_the_compiled_tick() -> None:
+    """The slider is a device kind of the one tick: a built-in PC runs it compiled, a plug-in
+    drives the same stages from Python."""
     lp = HapticLoop(make_controller("none", ts=2e-4), device=SliderDevice())
     assert lp.actuators.limits == (SLIDER_FORCE_MAX,) * 3
-    assert lp.tick_kind == "python"
-    with pytest.raises(ValueError, match="slider device has no compiled tick"):
-        HapticLoop(make_controller("none", ts=2e-4), device=SliderDevice(), tick="compiled").run(1)
+    assert lp.tick_kind == "compiled"
+    assert HapticLoop(make_controller("none"), device=SliderDevice(), tick="python").tick_kind == (
+        "python"
+    )
 
 
 @pytest.mark.parametrize(

@@ -121,7 +121,6 @@ def _timed_rows(seconds: float, controller: str, active: bool, repeats: int) -> 
     import numpy as np
 
     from haptic_gym.envs import register_envs
-    from haptic_gym.loop import kernel
 
     register_envs()
     n = max(20, int(seconds * LOOP_RATE / repeats) // 20 * 20)
@@ -143,9 +142,10 @@ def _timed_rows(seconds: float, controller: str, active: bool, repeats: int) -> 
     taus = np.array(rec.trace["tau_applied"][:n])
     replay = mujoco.MjData(rm)
     ctrl = replay.ctrl
-    loops = {"python tick": _held_contact_loop(controller, "python", active)}
-    if kernel.AVAILABLE:
-        loops["compiled tick"] = _held_contact_loop(controller, "compiled", active)
+    loops = {
+        "python tick": _held_contact_loop(controller, "python", active),
+        "compiled tick": _held_contact_loop(controller, "compiled", active),
+    }
     env = gym.make("HapticWall-v0", controller=controller, active_wall=active)
     env.reset(seed=0)
     # a fixed, pre-drawn action sequence: no action_space.sample() in the timed loop
@@ -219,7 +219,7 @@ def bench_env(
         "bare": f"bare mj_step ({DEFAULT_INTEGRATOR}×{DEFAULT_SUBSTEPS})",
         "replay": "bare mj_step replaying the loop's torques (its motion)",
         "compiled tick": f"compiled tick + {controller}",
-        "python tick": f"Python tick + {controller}",
+        "python tick": f"stages driven from Python + {controller}'s step (a plug-in's path)",
         "env": f"gym.make('HapticWall-v0') + {controller}, fixed actions",
     }
     lines = [
@@ -231,9 +231,6 @@ def bench_env(
         "|---|---:|---:|---:|---:|",
     ]
     for key in ("bare", "replay", "compiled tick", "python tick", "env"):
-        if key not in r:
-            lines.append(f"| {names[key]} | (numba not installed) | | | |")
-            continue
         rate = r[key]
         lines.append(
             f"| {names[key]} | {rate:,.0f} | {rate / LOOP_RATE:.1f} | {rate / bare:.0%} "

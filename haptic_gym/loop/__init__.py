@@ -2,11 +2,14 @@
 
 The package holds one thing per module:
 
-* :mod:`~haptic_gym.loop.core` — :class:`HapticLoop`: configuration, reset, state, and
-  :meth:`HapticLoop.run`, which picks the tick and returns a :class:`RunStats`;
-* :mod:`~haptic_gym.loop.tick` — the tick in Python (any PC, plug-ins included);
-* :mod:`~haptic_gym.loop.kernel` — the same tick compiled with numba (built-in PCs), MuJoCo
-  stepped without returning to Python;
+* :mod:`~haptic_gym.loop.core` — :class:`HapticLoop`: configuration, reset, the state's
+  arrays, and :meth:`HapticLoop.run`, which picks how the tick runs and returns a
+  :class:`RunStats`;
+* :mod:`~haptic_gym.loop.stages` — the tick, written once as numba-compiled stages (sense → PC
+  → actuate → physics) with the device kind as a parameter, and the compiled loop over them;
+* :mod:`~haptic_gym.loop.state` — the name of every slot of the state's arrays;
+* :mod:`~haptic_gym.loop.tick` — running the tick: compiled for a built-in PC, the same stages
+  driven from Python around any other PC's ``step``; the per-run constants;
 * :mod:`~haptic_gym.loop.trace` — the per-tick trace's schema and buffer, and the violation and
   pull tolerances the metrics count with.
 

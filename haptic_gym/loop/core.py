@@ -1,10 +1,11 @@
 """The haptic loop's configuration, state and run: :class:`HapticLoop`.
 
-What one tick does is written down once, in :mod:`haptic_gym.loop.tick` (the Python tick) and
-mirrored by :mod:`haptic_gym.loop.kernel` (the compiled one). This module holds what surrounds
-it: pushing the device, wall, hand, limits, integrator and sensing options into MuJoCo,
-resetting an episode, the state carried between runs, and :meth:`HapticLoop.run`, which picks
-the tick and returns a :class:`RunStats`.
+What one tick does is written down once, in :mod:`haptic_gym.loop.stages`. This module holds
+what surrounds it: pushing the device, wall, hand, limits, integrator and sensing options into
+MuJoCo and into the run constants ``cfg``, resetting an episode, the state carried between runs
+(the arrays of :mod:`haptic_gym.loop.state`, the only place it lives; the loop's public
+attributes read them), and :meth:`HapticLoop.run`, which picks how the tick runs and returns a
+:class:`RunStats`.
 
 Sign conventions are the project's (``docs/architecture.md``): ``f`` renders on the operator,
 ``f·v`` is the power delivered to the operator, energies are what the port absorbed (passive
@@ -14,7 +15,6 @@ while >= 0).
 from __future__ import annotations
 
 import math
-import warnings
 
 import mujoco
 import numpy as np
@@ -23,9 +23,67 @@ from haptic_gym.device.actuators import Actuators
 from haptic_gym.device.kinematics import fk_jac
 from haptic_gym.device.model import INTEGRATORS, DeltaDevice
 from haptic_gym.device.options import DeviceOptions, device_options
-from haptic_gym.device.slider import SLIDER_FORCE_MAX, SliderDevice
+from haptic_gym.device.slider import INERT_LIMIT_SHARE, LEVER, SLIDER_FORCE_MAX, SliderDevice
+from haptic_gym.loop.state import (
+    A_OVERFLOW,
+    ACC_SIZE,
+    C_ACT,
+    C_AMP,
+    C_AMP_A,
+    C_AMP_G,
+    C_BW,
+    C_CART,
+    C_DEV,
+    C_FILT,
+    C_GEO,
+    C_HOME,
+    C_IC,
+    C_IL,
+    C_INV_TS,
+    C_ISCALE,
+    C_ISTEP,
+    C_KIN,
+    C_KW,
+    C_LIM,
+    C_LP,
+    C_LSQ,
+    C_LT,
+    C_MASS,
+    C_MOVING,
+    C_NSUB,
+    C_PCLIM,
+    C_PULL,
+    C_RES,
+    C_TRACING,
+    C_TS,
+    C_TV,
+    C_UNI,
+    C_ZW,
+    CFG_SIZE,
+    DEV_DELTA,
+    DEV_SLIDER,
+    IO_ROWS,
+    S_ALPHA,
+    S_ALPHA_O,
+    S_E_AFTER,
+    S_ETRUE,
+    S_F,
+    S_IV,
+    S_K,
+    S_O,
+    S_P,
+    S_PEN,
+    S_TGT,
+    S_TICK,
+    S_TN,
+    S_XDOT,
+    S_XP,
+    ST_SIZE,
+    TK_SIZE,
+)
 from haptic_gym.loop.stats import RunStats
-from haptic_gym.loop.trace import TRACE_FIELDS, TraceBuffer
+from haptic_gym.loop.trace import EXCESS_TOL, PULL_TOL, TRACE_FIELDS, TraceBuffer
+from haptic_gym.passivity.kernels import OUT_SIZE, PARAMS_SIZE
 from haptic_gym.world.hand import HandImpedance
 from haptic_gym.world.wall import Wall
 
@@ -71,34 +129,15 @@ def check_loop_rate(rate: object) -> float:
     )
 
 
-_SLIDER_NO_COMPILED = (
-    "the slider device has no compiled tick (loop.slider_tick); use tick='auto' or 'python'"
-)
-
 #: MuJoCo integrator and physics substeps per tick, chosen by the convergence study
 #: (``docs/env.md``, ``haptic-gym bench convergence``).
 DEFAULT_INTEGRATOR = "RK4"
 DEFAULT_SUBSTEPS = 1
 PORTS = ("joint", "cartesian")
-#: Which tick :meth:`HapticLoop.run` uses: ``auto`` (compiled when numba is installed and the
-#: PC has a kernel, else Python), ``python`` or ``compiled`` (an error when it cannot).
+#: Which tick :meth:`HapticLoop.run` uses: ``auto`` (the compiled loop when the PC is a
+#: built-in with a kernel, else the compiled stages driven from Python around the PC's
+#: ``step``), ``python`` (always the latter) or ``compiled`` (an error when it cannot).
 TICKS = ("auto", "python", "compiled")
-
-
-_SAID = False
-
-
-def _say_python_tick_once() -> None:
-    """One line, once per process: without numba the loop runs its (slower) Python tick."""
-    global _SAID
-    if not _SAID:
-        _SAID = True
-        warnings.warn(
-            "numba is not installed: the haptic loop runs its Python tick (the same numbers, "
-            "slower); pip install 'haptic-gym[fast]' for the compiled one",
-            RuntimeWarning,
-            stacklevel=3,
-        )
 
 
 class HapticLoop:
@@ -108,8 +147,8 @@ class HapticLoop:
         controller: A :class:`haptic_gym.passivity.PassivityController` (or anything with its
             ``step``/``reset``/``energy``).
         device: The MuJoCo device: a :class:`DeltaDevice` (a new one when ``None``) or a
-            :class:`haptic_gym.device.slider.SliderDevice` (``dof == 1``; its own Python tick,
-            :mod:`haptic_gym.loop.slider_tick`).
+            :class:`haptic_gym.device.slider.SliderDevice` (``dof == 1``: a device kind of the
+            same tick, :mod:`haptic_gym.loop.stages`).
         wall: The virtual wall; the paper's passive wall when ``None``.
         hand: The operator's hand impedance; literature defaults when ``None``.
         actuators: Torque limits and scales; the device's defaults when ``None`` (the Delta's
@@ -167,15 +206,8 @@ class HapticLoop:
             raise ValueError(f"unknown integrator {integrator!r}; known: {', '.join(INTEGRATORS)}")
         if tick not in TICKS:
             raise ValueError(f"tick must be one of {TICKS}, got {tick!r}")
-        if tick == "compiled":
-            from haptic_gym.loop import kernel
-
-            if not kernel.AVAILABLE:
-                raise ValueError("tick='compiled' needs numba: pip install 'haptic-gym[fast]'")
         self.options = device_options(sensing)
         self.device = device if device is not None else DeltaDevice()
-        if tick == "compiled" and self.device.dof == 1:
-            raise ValueError(_SLIDER_NO_COMPILED)
         self.wall = wall if wall is not None else Wall()
         self.hand = hand if hand is not None else HandImpedance()
         if actuators is None:  # the device's own motors: the Delta's hinges or the slider's
@@ -189,13 +221,30 @@ class HapticLoop:
         self.ts = TS if rate == LOOP_RATE else 1.0 / rate
         self.pc = controller
         self.trace_buffer = TraceBuffer()
-        self._compiled = None  # haptic_gym.loop.kernel.CompiledTick, built on first use
+        dof1 = self.device.dof == 1
+        self.device_kind = DEV_SLIDER if dof1 else DEV_DELTA
+        dev = self.device
+        if dof1:  # the slide on every padded axis (only axis 2 is read and driven)
+            a, m = dev.qadr, dev.actuator_id
+            self.idx = np.array([a, a, a, a, a, a, m, m, m], dtype=np.int64)
+        else:
+            self.idx = np.array([*dev.qadr_base, *dev.qadr_slide, 0, 1, 2], dtype=np.int64)
+        self.cfg = np.zeros(CFG_SIZE)
+        self.st = np.zeros(ST_SIZE)
+        self.tk = np.zeros(TK_SIZE)
+        self.io = np.zeros((IO_ROWS, 3))
+        self.acc = np.zeros(ACC_SIZE)
+        self.out = np.zeros(OUT_SIZE)
+        self.geo_params = np.zeros(PARAMS_SIZE)  # the driven tick's scratch for M⁻¹ and g
         self.configure()
         self.reset()
 
     # ------------------------------------------------------------------ configuration
     def configure(self) -> None:
-        """Push the wall, hand, limits, integrator and friction into MuJoCo (after edits)."""
+        """Push the wall, hand, limits, integrator and friction into MuJoCo (after edits), and
+        the run constants into ``cfg``; the carried state goes on into the new configuration."""
+        from haptic_gym.loop.tick import INERTIA_STEP, damper_scale, sensing_constants
+
         dev = self.device
         dev.set_timestep(self.ts / self.substeps)
         dev.set_integrator(self.integrator)
@@ -204,23 +253,67 @@ class HapticLoop:
         dev.set_torque_range(self.actuators.limits)
         dev.set_wall_height(self.wall.height)
         dev.set_hand(self.hand)
-        self._materialize()  # the state carries on into the new configuration
-        self._compiled = None
-        self._damper_inertia = None  # (encoder angles, inertia) of loop.tick.damper_inertia
+        slider = self.device_kind == DEV_SLIDER
+        cfg = self.cfg
+        if not slider:
+            cfg[C_KIN : C_KIN + 9] = dev.kin.consts
+            cfg[C_IC : C_IC + 7] = dev.cached_inertia_consts()
+        w = self.wall
+        cfg[C_ZW], cfg[C_KW], cfg[C_BW] = w.height, w.stiffness, w.signed_damping
+        cfg[C_UNI] = 1.0 if w.unilateral else 0.0
+        lims = self.actuators.limits
+        for j in range(3):
+            cfg[C_LIM + j] = lims[j]
+            cfg[C_LT + j] = lims[j] * (1.0 + EXCESS_TOL)
+            cfg[C_IL + j] = 1.0 / lims[j]
+        cfg[C_PULL] = -PULL_TOL
+        # the slider's joint and Cartesian ports are the same port (J = 1): it runs the joint one
+        cfg[C_CART] = 1.0 if self.port == "cartesian" and not slider else 0.0
+        quantum = o.quantum or 0.0
+        cfg[C_RES] = quantum * LEVER if slider else quantum
+        ts = self.ts
+        cfg[C_FILT] = 1.0 if o.velocity == "lowpass" else 0.0
+        cfg[C_LSQ] = 1.0 if o.velocity == "lsq" else 0.0
+        cfg[C_AMP] = 1.0 if o.amplifier_bandwidth is not None else 0.0
+        cfg[C_LP], cfg[C_AMP_A], cfg[C_AMP_G] = sensing_constants(o, ts)
+        cfg[C_TS], cfg[C_INV_TS], cfg[C_NSUB] = ts, 1.0 / ts, self.substeps
+        cfg[C_HOME : C_HOME + 3] = dev.home
+        cfg[C_ISCALE] = damper_scale(self)
+        cfg[C_ISTEP] = INERTIA_STEP
+        cfg[C_DEV] = self.device_kind
+        if slider:  # the inert axes: no motor, and a PC limit of a share of the slide's
+            inert = lims[2] * INERT_LIMIT_SHARE
+            cfg[C_PCLIM : C_PCLIM + 3] = (inert, inert, lims[2])
+            cfg[C_ACT : C_ACT + 3] = (0.0, 0.0, 1.0)
+            cfg[C_MASS] = dev.inertia()
+        else:
+            cfg[C_PCLIM : C_PCLIM + 3] = lims
+            cfg[C_ACT : C_ACT + 3] = (1.0, 1.0, 1.0)
+        self.st[S_IV] = 0.0  # the damper inertia is computed again
         self._drop_pc_caches()
         self._warn_view = None
 
-    def _materialize(self) -> None:
-        """Bring the internal state attributes up to date with the compiled tick's arrays."""
-        if self._compiled is not None:
-            self._compiled.materialize()
-
     def __getstate__(self) -> dict:
-        self._materialize()
         state = self.__dict__.copy()
-        state["_compiled"] = None  # holds raw MuJoCo addresses; rebuilt after unpickling
         state["_warn_view"] = None  # a view onto this process's MjData
         return state
+
+    @property
+    def m_addr(self) -> int:
+        """Address of the MuJoCo model (for the compiled loop's ``mj_step``)."""
+        return self.device.model._address
+
+    @property
+    def d_addr(self) -> int:
+        """Address of the MuJoCo data."""
+        return self.device.data._address
+
+    @property
+    def mj_step(self):
+        """``mj_step`` through ctypes, for the compiled loop."""
+        from haptic_gym.loop.tick import MJ_STEP
+
+        return MJ_STEP
 
     def set_controller(self, controller) -> None:
         """Swap the PC (takes effect at the next tick; call :meth:`reset` for a clean start)."""
@@ -229,9 +322,11 @@ class HapticLoop:
 
     def _drop_pc_caches(self) -> None:
         """Forget what was derived from the PC object: its kernel spec (built once per PC, see
-        :meth:`_kernel_spec`) and the damper inertia either tick last handed it."""
+        :meth:`_kernel_spec`), whether it holds the damper inertia, whether it reads geometry."""
         self._kspec = None
-        self._geo_for = None
+        self.pc_has_inertia = False
+        self.cfg_geo = bool(getattr(self.pc, "uses_geometry", False))
+        self.cfg[C_GEO] = 1.0 if self.cfg_geo else 0.0
 
     @property
     def physics(self) -> dict[str, object]:
@@ -258,15 +353,16 @@ class HapticLoop:
         Both default to the device's home position; the target defaults to ``position``.
         The PC is reset (observer energy 0 J), the trace emptied.
         """
+        from haptic_gym.loop.tick import lsq_coefficients
+
         dev = self.device
         p = tuple(dev.home) if position is None else tuple(float(v) for v in position)
         tgt = p if target is None else tuple(float(v) for v in target)
         self.pc.reset()
-        if dev.dof == 1:  # the slider: one axis, padded to the loop's three (loop.slider_tick)
-            from haptic_gym.loop.slider_tick import slider_quantum
-
+        o = self.options
+        if self.device_kind == DEV_SLIDER:  # one axis, padded to the loop's three (axis 2)
             zq = dev.assemble(p)
-            res = slider_quantum(self.options)
+            res = None if o.quantum is None else o.quantum * LEVER
             ze = zq if res is None else round(zq / res) * res
             q, qe = (0.0, 0.0, zq), (0.0, 0.0, ze)
             x0 = (dev.home[0], dev.home[1], dev.home[2] + ze)
@@ -276,38 +372,25 @@ class HapticLoop:
             qe = self._quantize(q)
             r = fk_jac(qe[0], qe[1], qe[2], dev.kin.consts)
             x0 = (r[0], r[1], r[2])
-        self._q_true = q
-        self._q_enc = qe
-        self._vel = (0.0, 0.0, 0.0)
-        self._tau_held = (0.0, 0.0, 0.0)
-        o = self.options
+        st = self.st
+        st[:] = 0.0
+        st[S_P : S_P + 3] = q
+        st[S_O : S_O + 3] = qe
+        st[S_XP : S_XP + 3] = x0
+        st[S_TGT : S_TGT + 3] = tgt
+        st[S_PEN] = self.wall.height - x0[2]
+        self.tk[:] = 0.0
         # least-squares window: the last ``velocity_window`` encoder samples (a device at rest)
         nw = o.velocity_window if o.velocity == "lsq" else 0
-        self._hist = [list(qe) for _ in range(nw)]
-        self._hist_i = 0
+        self.hist = np.tile(np.asarray(qe, dtype=np.float64), (nw, 1)).reshape(nw, 3)
+        self.lsq_c = np.array(lsq_coefficients(nw, self.ts) if nw else [], dtype=np.float64)
         # computation delay: commands waiting for the amplifier, oldest first (ring)
-        self._pending = [[0.0, 0.0, 0.0] for _ in range(o.delay_ticks)]
-        self._pending_i = 0
-        self._tau_amp = (0.0, 0.0, 0.0)  # amplifier output at the end of the last tick (N·m)
-        self._damper_inertia = None
+        self.pend = np.zeros((o.delay_ticks, 3))
         self._drop_pc_caches()
-        self._x_prev = x0
-        self._f_held_cart = (0.0, 0.0, 0.0)
-        self.tick = 0
-        self.energy_true = 0.0
         self.diverged = False
         self.diverged_reason = ""
         self._warn0 = int(np.sum(dev.data.warning.number))
-        self.last_tau_cmd = (0.0, 0.0, 0.0)
-        self.last_alpha = 0.0
-        self.last_alpha_o = 0.0
-        self.last_energy_after = 0.0
-        self.last_x = self._x_prev
-        self.last_xdot = (0.0, 0.0, 0.0)
-        self.last_force = (0.0, 0.0, 0.0)
-        self.last_penetration = self.wall.height - x0[2]
         self.last_stats = RunStats(0, 0, 0, 0.0, 0, 0.0, 0, -math.inf)
-        self.target = tgt
         self.set_target_velocity((0.0, 0.0, 0.0))
         dev.set_hand_target(tgt)
         self.trace_buffer.clear()
@@ -318,21 +401,85 @@ class HapticLoop:
             return q
         return tuple(round(a / res) * res for a in q)  # type: ignore[return-value]
 
+    def _vec(self, i: int) -> tuple[float, float, float]:
+        return tuple(self.st[i : i + 3].tolist())  # type: ignore[return-value]
+
     @property
     def encoder_angles(self) -> tuple[float, float, float]:
-        """The actuated joint angles as the encoders last read them (rad)."""
-        return self._q_enc
+        """The actuated joint angles as the encoders last read them (rad; the slider: m)."""
+        return self._vec(S_O)
+
+    @property
+    def tick(self) -> int:
+        """Ticks run since :meth:`reset`."""
+        return int(self.st[S_TICK])
+
+    @property
+    def energy_true(self) -> float:
+        """True port energy so far (J): ``-Σ τ_applied·Δq_true``."""
+        return float(self.st[S_ETRUE])
+
+    @property
+    def target(self) -> tuple[float, float, float]:
+        """Hand target (m)."""
+        return self._vec(S_TGT)
+
+    @property
+    def last_x(self) -> tuple[float, float, float]:
+        """Handle position after the last run (m, FK of the encoders)."""
+        return self._vec(S_XP)
+
+    @property
+    def last_xdot(self) -> tuple[float, float, float]:
+        """Handle velocity after the last run (m/s, ``J·q̇``)."""
+        return self._vec(S_XDOT)
+
+    @property
+    def last_force(self) -> tuple[float, float, float]:
+        """Rendered force after the last run (N, ``J⁻ᵀ τ_applied``)."""
+        return self._vec(S_F)
+
+    @property
+    def last_tau_cmd(self) -> tuple[float, float, float]:
+        """The last tick's commanded torque (N·m)."""
+        return self._vec(S_K)
+
+    @property
+    def last_penetration(self) -> float:
+        """The last tick's penetration (m)."""
+        return float(self.st[S_PEN])
+
+    @property
+    def last_alpha(self) -> float:
+        """The last tick's (high-priority) damping (port units)."""
+        return float(self.st[S_ALPHA])
+
+    @property
+    def last_alpha_o(self) -> float:
+        """The last tick's low-priority damping (port units)."""
+        return float(self.st[S_ALPHA_O])
+
+    @property
+    def last_energy_after(self) -> float:
+        """The observer's energy after the last tick's predicted dissipation (J)."""
+        return float(self.st[S_E_AFTER])
 
     def set_target_velocity(self, v: tuple[float, float, float]) -> None:
-        """Hand-target velocity (m/s) held until the next call; moves the target every tick."""
+        """Hand-target velocity (m/s) held until the next call; moves the target every tick
+        (the slider's along its axis only)."""
         vx, vy, vz = (float(a) for a in v)
         self.target_velocity = (vx, vy, vz)
         self.device.set_hand_target_velocity(self.target_velocity, self.hand.damping)
+        if self.device_kind == DEV_SLIDER:
+            vx = vy = 0.0
+        self.cfg[C_TV : C_TV + 3] = (vx, vy, vz)
+        self.cfg[C_MOVING] = 1.0 if (vx != 0.0 or vy != 0.0 or vz != 0.0) else 0.0
 
     def set_target(self, target: tuple[float, float, float]) -> None:
         """Jump the hand target to ``target`` (m)."""
-        self.target = tuple(float(a) for a in target)
-        self.device.set_hand_target(self.target)
+        t = tuple(float(a) for a in target)
+        self.st[S_TGT : S_TGT + 3] = t
+        self.device.set_hand_target(t)
 
     # ------------------------------------------------------------------ trace
     def enable_trace(self, capacity: int) -> None:
@@ -369,13 +516,7 @@ class HapticLoop:
         """``"compiled"`` or ``"python"``: the tick the next :meth:`run` uses."""
         if self.tick_mode == "python":
             return "python"
-        if self.device.dof == 1:
-            if self.tick_mode == "compiled":
-                raise ValueError(_SLIDER_NO_COMPILED)
-            return "python"
-        from haptic_gym.loop import kernel
-
-        if kernel.AVAILABLE and self._kernel_spec(kernel) is not None:
+        if self._kernel_spec() is not None:
             return "compiled"
         if self.tick_mode == "compiled":
             raise ValueError(
@@ -384,48 +525,43 @@ class HapticLoop:
             )
         return "python"
 
-    def _kernel_spec(self, kernel):
+    def _kernel_spec(self):
         """The PC's kernel spec, built once per PC object and reset; its state (observer energy,
         held command) refreshed from the Python PC on every run, as ``kernel_spec`` reads it."""
+        from haptic_gym.passivity import kernels
+
         pc = self.pc
         cached = self._kspec
         if cached is None or cached[0] is not pc:
-            self._kspec = (pc, kernel.kernel_spec(pc))
+            self._kspec = (pc, kernels.kernel_spec(pc))
         elif cached[1] is not None:
-            kernel.read_state(pc, cached[1][2])
+            kernels.read_state(pc, cached[1][2])
         return self._kspec[1]
 
     def run(self, n: int) -> RunStats:
         """Run ``n`` ticks (stops early on divergence) and return what they did."""
+        from haptic_gym.loop.tick import run_compiled, run_driven
+
         if self.diverged or n <= 0:
             self.last_stats = RunStats(0, 0, 0, 0.0, 0, 0.0, 0, -math.inf)
             return self.last_stats
-        if self.device.dof == 1:
-            from haptic_gym.loop.slider_tick import run_slider
-
-            if self.tick_mode == "compiled":
-                self.tick_kind  # noqa: B018 - raises the error that names the device
-            stats, diverged = run_slider(self, n)
-            return self._finish_run(stats, diverged)
-        spec = None
-        if self.tick_mode != "python":
-            from haptic_gym.loop import kernel
-
-            spec = self._kernel_spec(kernel) if kernel.AVAILABLE else None
-            if not kernel.AVAILABLE:
-                _say_python_tick_once()
-            if spec is None and self.tick_mode == "compiled":
-                self.tick_kind  # noqa: B018 - raises the error that names the PC
-        if spec is not None:
-            if self._compiled is None:
-                self._compiled = kernel.CompiledTick(self)
-            stats, diverged = self._compiled.run(n, spec)
+        compiled = self.tick_kind == "compiled"
+        tb = self.trace_buffer
+        self.st[S_TN] = tb.n
+        self.acc[A_OVERFLOW] = 1.0 if tb.overflow else 0.0
+        self.cfg[C_TRACING] = 0.0 if tb.buf is None else 1.0
+        if compiled:
+            spec = self._kernel_spec()
+            stats, diverged = run_compiled(self, n, spec)
         else:
-            from haptic_gym.loop.tick import run_python
-
-            self._materialize()
-            stats, diverged = run_python(self, n)
-        self.device.data.mocap_pos[self.device.mocap_target] = self.target
+            stats, diverged = run_driven(self, n)
+        tb.n = int(self.st[S_TN])
+        tb.overflow = bool(self.acc[A_OVERFLOW])
+        dev = self.device
+        tgt = self.target
+        if self.device_kind == DEV_SLIDER:
+            tgt = (dev.home[0], dev.home[1], tgt[2])
+        dev.data.mocap_pos[dev.mocap_target] = tgt
         return self._finish_run(stats, diverged)
 
     def _finish_run(self, stats: RunStats, diverged: str) -> RunStats:

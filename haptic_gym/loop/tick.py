@@ -1,59 +1,86 @@
-"""The 5 kHz tick in Python: encoders → velocity → FK/J → wall → port → PC → torque → physics.
+"""Running the tick: the compiled loop for a built-in PC, the same stages driven from Python
+around any other PC, and the per-run constants both read.
 
-:func:`run_python` runs any PC, a plug-in written in Python included; the compiled tick
-(:mod:`haptic_gym.loop.kernel`) mirrors it operation for operation for the built-in PCs, and
-the tests hold the two to the same trajectory. One tick (``Ts = 0.2 ms``), in order:
-
-1. read the three encoders (the actuated hinge angles, quantized to the encoder's quantum when
-   the sensing options have one) and book the **true** port energy of the last tick,
-   ``E_true -= τ_applied(k-1)·Δq_true`` (J; the work the motors really did);
-2. velocity estimate (:mod:`haptic_gym.device.options`): backward difference
-   ``q̇ = Δq_enc / Ts``, a first-order low-pass of it, or the slope of a least-squares line
-   through the last few samples;
-3. closed-form FK and the Jacobian pieces (:func:`haptic_gym.device.kinematics.fk_jac` and
-   :func:`~haptic_gym.device.kinematics.inv3`: ``J = A⁻¹ diag(b)``);
-4. wall force along ``+z`` (:class:`haptic_gym.world.wall.Wall`; ``K``, ``±b``, unilateral);
-5. map to the controller's port: joint (``f_ref = Jᵀ f``, ``v = q̇``, ``f_max = τ_max``) or
-   Cartesian (``f_ref = f``, ``v = J q̇``, ``f_max = |J⁻ᵀ| τ_max``, entry-wise absolute
-   value of the matrix: the largest ``|f_j|`` any torque inside the box renders; the vector
-   form ``|J⁻ᵀ τ_max|`` is 0 along x and y at the symmetric home pose, where equal torques
-   render a purely vertical force, and a PC cannot take a zero limit);
-6. scale ``f_ref`` along its own direction into the actuator box (the paper's feasible
-   reference; the unscaled wall force is kept in the trace);
-7. ``pc.step(f_ref, v, f_max, dx, f_held)``: the displacement observer charges the torque
-   (force) actually held over the last tick against the measured displacement ``dx``;
-8. ``τ_cmd = f_cmd`` (joint port) or ``Jᵀ f_cmd`` (Cartesian port);
-9. saturation ``clip(τ_cmd, ±τ_max·scale)``; then the computation delay (the command reaches
-   the amplifier ``delay_ticks`` later) and the amplifier's first-order lag (the tick's mean of
-   its response) give ``τ_applied``, the torque the motors apply over this tick;
-10. zero-order hold: ``τ_applied`` goes to ``data.ctrl`` and MuJoCo takes ``substeps`` steps of
-    ``Ts / substeps`` with the chosen integrator (one ``mj_step(..., nstep=substeps)`` call).
+The tick itself is written once, in :mod:`haptic_gym.loop.stages` (sense → PC → actuate →
+physics). :func:`run_compiled` runs ``n`` ticks of a built-in PC in one compiled call
+(:func:`~haptic_gym.loop.stages.run_ticks`, the PC's kernel inlined); :func:`run_driven` calls
+the same compiled stages from Python, one tick at a time, around the PC's own ``step``, which is
+how a plug-in PC written in Python runs (and a built-in one with ``tick="python"``, which the
+tests hold to the compiled loop field for field). Both read and write only the loop's state
+arrays (:mod:`haptic_gym.loop.state`), so the two can alternate within an episode.
 
 Physics defaults: MuJoCo's RK4 with one substep per tick, chosen by the convergence study
-(:mod:`haptic_gym.convergence`, ``docs/env.md``): every scored metric of the default suite
-within its tolerance of RK4 with 4 substeps.
-
-The operator's hand (mass on the handle, stiffness and damping of the platform slides towards
-the hand target) is integrated by MuJoCo; the loop moves the target by ``v_target·Ts`` per tick.
-
-The tick is the hot path: plain Python floats, memoryviews onto MuJoCo's arrays, every
-attribute hoisted into locals once per call, no allocation of numpy arrays, and trace recording
-behind a single branch (free when off).
+(:mod:`haptic_gym.convergence`, ``docs/env.md``). The operator's hand (mass on the handle,
+stiffness and damping of the platform slides towards the hand target) is integrated by MuJoCo;
+the loop moves the target by ``v_target·Ts`` per tick.
 """
 
 from __future__ import annotations
 
+import ctypes
 import math
+import os
 from typing import Any
 
 import mujoco
 import numpy as np
 
-from haptic_gym.device.kinematics import fk_jac, inv3
+from haptic_gym.device.kinematics import sym3
+from haptic_gym.loop import stages
+from haptic_gym.loop.state import (
+    A_CONTACT,
+    A_DISS,
+    A_DIVERGED,
+    A_DONE,
+    A_EXCESS,
+    A_INERTIA,
+    A_INV,
+    A_MAXPEN,
+    A_SCALED,
+    A_VIOL,
+    DIVERGED_REASONS,
+    IO_DX,
+    IO_FHELD,
+    IO_FMAX,
+    IO_FREF,
+    IO_G,
+    IO_V,
+    K_PULL,
+    S_IM,
+)
 from haptic_gym.loop.stats import RunStats
-from haptic_gym.loop.trace import EXCESS_TOL, PULL_TOL
 
-__all__ = ["damper_inertia", "loop_delay", "lsq_coefficients", "port_inertia", "run_python"]
+__all__ = [
+    "INERTIA_STEP",
+    "MJ_STEP",
+    "damper_inertia",
+    "damper_scale",
+    "loop_delay",
+    "lsq_coefficients",
+    "port_inertia",
+    "run_compiled",
+    "run_driven",
+    "sensing_constants",
+]
+
+
+def _mj_step_fn() -> Any:
+    """``mj_step(const mjModel*, mjData*)`` of the loaded MuJoCo library, through ctypes (the
+    compiled loop calls it on the model's and data's addresses)."""
+    folder = os.path.dirname(mujoco.__file__)
+    names = sorted(f for f in os.listdir(folder) if f.startswith("libmujoco.so"))
+    if not names:  # other platforms: the symbol is in the extension's process image
+        lib = ctypes.CDLL(None)
+    else:
+        lib = ctypes.CDLL(os.path.join(folder, names[-1]))
+    fn = lib.mj_step
+    fn.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+    fn.restype = None
+    return fn
+
+
+#: ``mj_step`` through ctypes.
+MJ_STEP = _mj_step_fn()
 
 
 def lsq_coefficients(window: int, ts: float) -> list[float]:
@@ -133,19 +160,11 @@ def damper_inertia(loop: Any) -> np.ndarray:
     ``Ts`` alone (``prioritized-active-set`` takes half of ``2m/Ts``: the no-reversal bound
     ``m/Ts``), so the loop hands them ``m·Ts/(Ts + 2T_d)``: the device's own inertia
     (:func:`port_inertia`) scaled by the loop's known delay (:func:`loop_delay`); unscaled for
-    ideal sensing. Kept until an encoder angle moves by :data:`INERTIA_STEP` (the state
-    decides, so both ticks agree).
+    ideal sensing. The tick recomputes it when an encoder angle has moved
+    :data:`INERTIA_STEP` since the last time (:func:`haptic_gym.loop.stages.begin_run`, the
+    compiled form of the same closed form).
     """
-    q = loop.encoder_angles
-    cached = loop._damper_inertia
-    if (
-        cached is not None
-        and max(abs(a - b) for a, b in zip(q, cached[0], strict=True)) < INERTIA_STEP
-    ):
-        return cached[1]
-    m = port_inertia(loop) * damper_scale(loop)
-    loop._damper_inertia = (q, m)
-    return m
+    return port_inertia(loop) * damper_scale(loop)
 
 
 def _bad_command(pc: Any, res: Any) -> str:
@@ -170,464 +189,134 @@ def _pc_raised(pc: Any, exc: BaseException) -> str:
     return f"the PC {name!r} raised {type(exc).__name__}: {msg[:300]}"
 
 
-def run_python(loop: Any, n: int) -> tuple[RunStats, str]:
-    """Run ``n`` ticks of ``loop`` in Python (stops early on divergence).
+def _stats(acc: np.ndarray, ts: float) -> RunStats:
+    """The run's :class:`RunStats` from its counters."""
+    a = acc.tolist()
+    return RunStats(
+        int(a[A_DONE]),
+        int(a[A_CONTACT]),
+        int(a[A_VIOL]),
+        a[A_EXCESS] * ts,
+        int(a[A_INV]),
+        a[A_DISS],
+        int(a[A_SCALED]),
+        a[A_MAXPEN],
+    )
+
+
+def _reason(loop: Any, code: int) -> str:
+    return DIVERGED_REASONS[loop.device_kind].get(code, "") if code else ""
+
+
+def _new_inertia(loop: Any, pc: Any) -> None:
+    """A run recomputed the damper inertia: the Python PC holds it too."""
+    m = sym3(loop.st[S_IM : S_IM + 6].tolist())
+    pc.set_geometry(None, m)
+
+
+def run_compiled(
+    loop: Any, n: int, spec: tuple[int, np.ndarray, np.ndarray]
+) -> tuple[RunStats, str]:
+    """Run ``n`` ticks of ``loop``'s built-in PC in one compiled call (stops on divergence).
+
+    Args:
+        loop: The :class:`~haptic_gym.loop.core.HapticLoop`.
+        n: Ticks.
+        spec: The PC's kernel ``(pc_id, params, state)``
+            (:func:`haptic_gym.passivity.kernels.kernel_spec`), its state refreshed from the PC.
 
     Returns:
-        The run's :class:`~haptic_gym.loop.stats.RunStats` and the divergence reason (``""``
-        when none).
+        The run's :class:`RunStats` and the divergence reason (``""`` when none).
     """
+    from haptic_gym.passivity import kernels
+
+    pc = loop.pc
+    pc_id, pc_params, pc_state = spec
+    dev = loop.device
+    acc = loop.acc
+    stages.run_ticks(
+        n, loop.mj_step, loop.m_addr, loop.d_addr, dev.data.qpos, dev.data.ctrl,
+        dev.model.qpos_spring, loop.idx, loop.cfg, loop.st, loop.tk, loop.io, loop.hist,
+        loop.lsq_c, loop.pend, loop.trace_buffer.buf_or_empty, acc, pc_id, pc_params,
+        pc_state, loop.out,
+    )  # fmt: skip
+    geo = loop.cfg_geo
+    if acc[A_INERTIA]:
+        _new_inertia(loop, pc)
+    code = int(acc[A_DIVERGED])
+    if acc[A_DONE]:
+        kernels.write_back(pc, pc_state, loop.out, pc_params if geo else None)
+    else:
+        kernels.write_back(pc, pc_state)
+    if code == 3:  # let the Python PC name the bad value
+        io = loop.io
+        try:
+            pc.step(io[IO_FREF], io[IO_V], io[IO_FMAX], io[IO_DX], io[IO_FHELD])
+        except ValueError as exc:
+            raise ValueError(str(exc)) from None
+    return _stats(acc, loop.ts), _reason(loop, code)
+
+
+def run_driven(loop: Any, n: int) -> tuple[RunStats, str]:
+    """Run ``n`` ticks of ``loop`` with the compiled stages driven from Python around the PC's
+    own ``step`` (any PC, a plug-in included; stops early on divergence).
+
+    A PC that raises, or returns a command that is not three finite numbers, ends the episode
+    as a divergence blamed on it, naming the value.
+
+    Returns:
+        The run's :class:`RunStats` and the divergence reason (``""`` when none).
+    """
+    pc = loop.pc
     dev = loop.device
     model, data = dev.model, dev.data
-    step = mujoco.mj_step
+    qpos, ctrl, spring = data.qpos, data.ctrl, model.qpos_spring
+    cfg, st, tk, io, acc = loop.cfg, loop.st, loop.tk, loop.io, loop.acc
+    hist, lsq_c, pend, idx, out = loop.hist, loop.lsq_c, loop.pend, loop.idx, loop.out
+    buf = loop.trace_buffer.buf_or_empty
+    sense, actuate, step = stages.sense, stages.actuate, mujoco.mj_step
     nsub = loop.substeps
-    qpos = memoryview(data.qpos)
-    ctrl = memoryview(data.ctrl)
-    spring = memoryview(model.qpos_spring)
-    ia, ib, ic = dev.qadr_base
-    sx, sy, sz = dev.qadr_slide
-    hx, hy, hz = dev.home
-    consts = dev.kin.consts
-    ts = loop.ts
-    inv_ts = 1.0 / ts
-    opts = loop.options
-    res_q = opts.quantum
-    quant = res_q is not None
-    filt = opts.velocity == "lowpass"
-    lsq = opts.velocity == "lsq"
-    hist = loop._hist
-    nw = len(hist)
-    hi = loop._hist_i
-    lsq_c = lsq_coefficients(nw, ts) if lsq else []
-    pending = loop._pending
-    nd = len(pending)
-    pi_ = loop._pending_i
-    amp = opts.amplifier_bandwidth is not None
-    lp, amp_a, amp_g = sensing_constants(opts, ts)
-    y0, y1, y2 = loop._tau_amp
-    wall = loop.wall
-    zw = wall.height
-    kw = wall.stiffness
-    bw = wall.signed_damping
-    unilateral = wall.unilateral
-    lim0, lim1, lim2 = loop.actuators.limits
-    # counted as a violation beyond rounding, as the metrics do (saturation stays exact)
-    lt0 = lim0 * (1.0 + EXCESS_TOL)
-    lt1 = lim1 * (1.0 + EXCESS_TOL)
-    lt2 = lim2 * (1.0 + EXCESS_TOL)
-    pull_tol = -PULL_TOL
-    il0, il1, il2 = 1.0 / lim0, 1.0 / lim1, 1.0 / lim2
-    cart = loop.port == "cartesian"
-    pc_step = loop.pc.step
+    fref, vv, fmax, dxa, fheld, gvec = (
+        io[i] for i in (IO_FREF, IO_V, IO_FMAX, IO_DX, IO_FHELD, IO_G)
+    )
+    pc_step = pc.step
     isfinite = math.isfinite
-    # PCs that read the port geometry (uses_geometry): the pull direction every tick, the
-    # device's own inertia once per run (it changes with the configuration, slowly)
-    geo = bool(getattr(loop.pc, "uses_geometry", False))
-    if geo:
-        set_geo = loop.pc.set_geometry
-        gvec = np.zeros(3)
-        mg = memoryview(gvec)
-        m_damp = damper_inertia(loop)
-        if loop._geo_for is not m_damp:  # else the PC holds it already
-            set_geo(None, m_damp)
-            loop._geo_for = m_damp
-    fref, vv, fmax, dxa, fheld = (np.zeros(3) for _ in range(5))
-    mf, mv, mm, md, mh = (memoryview(a) for a in (fref, vv, fmax, dxa, fheld))
-    if not cart:
-        mm[0] = lim0
-        mm[1] = lim1
-        mm[2] = lim2
-    tvx, tvy, tvz = loop.target_velocity
-    tx, ty, tz = loop.target
-    moving = tvx != 0.0 or tvy != 0.0 or tvz != 0.0
-    tb = loop.trace_buffer
-    buf = tb.buf
-    tracing = buf is not None
-    tn = tb.n
-    tcap = buf.shape[0] if tracing else 0
-    overflow = tb.overflow
-    # carried state
-    p0, p1, p2 = loop._q_true
-    o0, o1, o2 = loop._q_enc
-    w0, w1, w2 = loop._vel
-    h0, h1, h2 = loop._tau_held
-    xp, yp, zp = loop._x_prev
-    fh0, fh1, fh2 = loop._f_held_cart
-    e_true = loop.energy_true
-    tick = loop.tick
-    # run accumulators
-    n_contact = n_viol = n_inv = n_scaled = 0
-    excess = 0.0
-    dissipated = 0.0
-    max_pen = -math.inf
-    done = 0
+    geo = loop.cfg_geo
+    set_geo = pc.set_geometry if geo else None
+    stages.begin_run(cfg, st, loop.geo_params, acc)
+    if geo and (acc[A_INERTIA] or not loop.pc_has_inertia):
+        _new_inertia(loop, pc)
+        loop.pc_has_inertia = True
     diverged = ""
-    res = ok = None
-    pen = loop.last_penetration
-    k0, k1, k2 = loop.last_tau_cmd
-    i00 = i01 = i02 = i10 = i11 = i12 = i20 = i21 = i22 = 0.0
-    j20 = j21 = j22 = 0.0
-    xd = yd = zd = 0.0
+    code = 0
     for _ in range(n):
-        # 1. encoders + true energy of the last tick
-        t0 = qpos[ia]
-        t1 = qpos[ib]
-        t2 = qpos[ic]
-        chk = t0 + t1 + t2
-        if chk - chk != 0.0:
-            diverged = "non-finite joint angles"
+        code = sense(cfg, st, tk, qpos, idx, hist, lsq_c, io, acc)
+        if code:
             break
-        e_true -= h0 * (t0 - p0) + h1 * (t1 - p1) + h2 * (t2 - p2)
-        p0, p1, p2 = t0, t1, t2
-        if quant:
-            t0 = round(t0 / res_q) * res_q
-            t1 = round(t1 / res_q) * res_q
-            t2 = round(t2 / res_q) * res_q
-        # 2. velocity
-        d0 = t0 - o0
-        d1 = t1 - o1
-        d2 = t2 - o2
-        o0, o1, o2 = t0, t1, t2
-        if filt:
-            w0 = lp * w0 + (1.0 - lp) * d0 * inv_ts
-            w1 = lp * w1 + (1.0 - lp) * d1 * inv_ts
-            w2 = lp * w2 + (1.0 - lp) * d2 * inv_ts
-        elif lsq:
-            slot = hist[hi]
-            slot[0] = t0
-            slot[1] = t1
-            slot[2] = t2
-            w0 = w1 = w2 = 0.0
-            j = hi
-            for c in lsq_c:
-                slot = hist[j]
-                w0 += c * slot[0]
-                w1 += c * slot[1]
-                w2 += c * slot[2]
-                j = j - 1 if j else nw - 1
-            hi = hi + 1 if hi + 1 < nw else 0
-        else:
-            w0 = d0 * inv_ts
-            w1 = d1 * inv_ts
-            w2 = d2 * inv_ts
-        # 3. kinematics: A ṗ = diag(b) q̇, J = A⁻¹ diag(b)
-        r = fk_jac(t0, t1, t2, consts)
-        x = r[0]
-        if x != x:
-            diverged = "device left the workspace (no FK solution)"
-            break
-        y = r[1]
-        z = r[2]
-        a00, a01, a02, a10, a11, a12, a20, a21, a22 = r[3:12]
-        b0 = r[12]
-        b1 = r[13]
-        b2 = r[14]
-        pen = zw - z
-        contact = pen > 0.0
-        if cart or tracing or contact:
-            i00, i01, i02, i10, i11, i12, i20, i21, i22 = inv3(
-                a00, a01, a02, a10, a11, a12, a20, a21, a22
-            )
-            j20 = i20 * b0
-            j21 = i21 * b1
-            j22 = i22 * b2
-            zd = j20 * w0 + j21 * w1 + j22 * w2
-        # 4. wall
-        fz = 0.0
-        if contact:
-            n_contact += 1
-            if pen > max_pen:
-                max_pen = pen
-            fz = kw * pen - bw * zd
-            if unilateral and fz < 0.0:
-                fz = 0.0
-        # 5./6. port mapping and feasible reference
-        if fz != 0.0:
-            r0 = j20 * fz
-            r1 = j21 * fz
-            r2 = j22 * fz
-            s = 1.0
-            a = abs(r0) * il0
-            if a > 1.0:
-                s = 1.0 / a
-            a = abs(r1) * il1
-            if a * s > 1.0:
-                s = 1.0 / a
-            a = abs(r2) * il2
-            if a * s > 1.0:
-                s = 1.0 / a
-            if s < 1.0:
-                n_scaled += 1
-                r0 *= s
-                r1 *= s
-                r2 *= s
-        else:
-            r0 = r1 = r2 = 0.0
-            s = 1.0
-        if cart:
-            xd = (i00 * b0) * w0 + (i01 * b1) * w1 + (i02 * b2) * w2
-            yd = (i10 * b0) * w0 + (i11 * b1) * w1 + (i12 * b2) * w2
-            mf[0] = 0.0
-            mf[1] = 0.0
-            mf[2] = s * fz
-            mv[0] = xd
-            mv[1] = yd
-            mv[2] = zd
-            u0 = abs(lim0 / b0)
-            u1 = abs(lim1 / b1)
-            u2 = abs(lim2 / b2)
-            mm[0] = abs(a00) * u0 + abs(a10) * u1 + abs(a20) * u2
-            mm[1] = abs(a01) * u0 + abs(a11) * u1 + abs(a21) * u2
-            mm[2] = abs(a02) * u0 + abs(a12) * u1 + abs(a22) * u2
-            md[0] = x - xp
-            md[1] = y - yp
-            md[2] = z - zp
-            mh[0] = fh0
-            mh[1] = fh1
-            mh[2] = fh2
-        else:
-            mf[0] = r0
-            mf[1] = r1
-            mf[2] = r2
-            mv[0] = w0
-            mv[1] = w1
-            mv[2] = w2
-            md[0] = d0
-            md[1] = d1
-            md[2] = d2
-            mh[0] = h0
-            mh[1] = h1
-            mh[2] = h2
-        xp = x
-        yp = y
-        zp = z
-        # 7. passivity controller
         if geo:
-            if contact and not cart:
-                # g = J⁻¹ f_wall: g·τ is the Cartesian force's component along the wall force
-                # (along the wall's normal while the wall renders nothing)
-                gz = fz if fz != 0.0 else 1.0
-                mg[0] = a02 / b0 * gz
-                mg[1] = a12 / b1 * gz
-                mg[2] = a22 / b2 * gz
-                set_geo(gvec)
-            else:
-                set_geo(None)  # Cartesian port: g = f_ref, the wall force itself
+            set_geo(gvec if tk[K_PULL] != 0.0 else None)
         try:
             res = pc_step(fref, vv, fmax, dxa, fheld)
         except Exception as exc:  # a plug-in's bug: the episode fails, blamed on the PC
-            diverged = _pc_raised(loop.pc, exc)
+            diverged = _pc_raised(pc, exc)
             break
         try:
             c0, c1, c2 = res.f_cmd.tolist()
         except (AttributeError, TypeError, ValueError):
-            diverged = _bad_command(loop.pc, res)
+            diverged = _bad_command(pc, res)
             break
         if not (isfinite(c0) and isfinite(c1) and isfinite(c2)):
-            diverged = _bad_command(loop.pc, res)
+            diverged = _bad_command(pc, res)
             break
-        ok = res  # the last usable result (a bad one never reaches the loop's state)
-        dissipated += res.dissipated
-        # 8. torque
-        if cart:
-            k0 = (i00 * c0 + i10 * c1 + i20 * c2) * b0
-            k1 = (i01 * c0 + i11 * c1 + i21 * c2) * b1
-            k2 = (i02 * c0 + i12 * c1 + i22 * c2) * b2
-        else:
-            k0, k1, k2 = c0, c1, c2
-        # 9. saturation, delay, amplifier
-        h0 = k0
-        h1 = k1
-        h2 = k2
-        over = False
-        if h0 > lim0:
-            excess += (h0 - lim0) * il0
-            over = over or h0 > lt0
-            h0 = lim0
-        elif h0 < -lim0:
-            excess += (-lim0 - h0) * il0
-            over = over or h0 < -lt0
-            h0 = -lim0
-        if h1 > lim1:
-            excess += (h1 - lim1) * il1
-            over = over or h1 > lt1
-            h1 = lim1
-        elif h1 < -lim1:
-            excess += (-lim1 - h1) * il1
-            over = over or h1 < -lt1
-            h1 = -lim1
-        if h2 > lim2:
-            excess += (h2 - lim2) * il2
-            over = over or h2 > lt2
-            h2 = lim2
-        elif h2 < -lim2:
-            excess += (-lim2 - h2) * il2
-            over = over or h2 < -lt2
-            h2 = -lim2
-        if over:
-            n_viol += 1
-        if nd:
-            slot = pending[pi_]
-            u0 = slot[0]
-            u1 = slot[1]
-            u2 = slot[2]
-            slot[0] = h0
-            slot[1] = h1
-            slot[2] = h2
-            pi_ = pi_ + 1 if pi_ + 1 < nd else 0
-            h0 = u0
-            h1 = u1
-            h2 = u2
-        if amp:
-            u0 = h0
-            u1 = h1
-            u2 = h2
-            h0 = u0 + (y0 - u0) * amp_g
-            h1 = u1 + (y1 - u1) * amp_g
-            h2 = u2 + (y2 - u2) * amp_g
-            y0 = u0 + (y0 - u0) * amp_a
-            y1 = u1 + (y1 - u1) * amp_a
-            y2 = u2 + (y2 - u2) * amp_a
-        if contact and (a02 * k0 / b0 + a12 * k1 / b1 + a22 * k2 / b2) < pull_tol:
-            n_inv += 1  # commanded force pulls into the wall
-        if cart:
-            u0 = h0 / b0
-            u1 = h1 / b1
-            u2 = h2 / b2
-            fh0 = a00 * u0 + a10 * u1 + a20 * u2
-            fh1 = a01 * u0 + a11 * u1 + a21 * u2
-            fh2 = a02 * u0 + a12 * u1 + a22 * u2
-        # trace
-        if tracing:
-            if tn < tcap:
-                if not cart:
-                    xd = (i00 * b0) * w0 + (i01 * b1) * w1 + (i02 * b2) * w2
-                    yd = (i10 * b0) * w0 + (i11 * b1) * w1 + (i12 * b2) * w2
-                    u0 = h0 / b0
-                    u1 = h1 / b1
-                    u2 = h2 / b2
-                v0 = k0 / b0
-                v1 = k1 / b1
-                v2 = k2 / b2
-                e_obs = res.energy
-                ds = res.dissipated
-                row = buf[tn]
-                row[:] = (
-                    tick * ts,
-                    t0,
-                    t1,
-                    t2,
-                    w0,
-                    w1,
-                    w2,
-                    x,
-                    y,
-                    z,
-                    xd,
-                    yd,
-                    zd,
-                    pen,
-                    1.0 if contact else 0.0,
-                    0.0,
-                    0.0,
-                    fz,
-                    s,
-                    mf[0],
-                    mf[1],
-                    mf[2],
-                    mv[0],
-                    mv[1],
-                    mv[2],
-                    mm[0],
-                    mm[1],
-                    mm[2],
-                    c0,
-                    c1,
-                    c2,
-                    r0 if not cart else s * fz * j20,
-                    r1 if not cart else s * fz * j21,
-                    r2 if not cart else s * fz * j22,
-                    k0,
-                    k1,
-                    k2,
-                    h0,
-                    h1,
-                    h2,
-                    lim0,
-                    lim1,
-                    lim2,
-                    a00 * u0 + a10 * u1 + a20 * u2,
-                    a01 * u0 + a11 * u1 + a21 * u2,
-                    a02 * u0 + a12 * u1 + a22 * u2,
-                    a00 * v0 + a10 * v1 + a20 * v2,
-                    a01 * v0 + a11 * v1 + a21 * v2,
-                    a02 * v0 + a12 * v1 + a22 * v2,
-                    e_obs,
-                    e_obs + ds,
-                    ds,
-                    res.alpha,
-                    res.alpha_o,
-                    e_true,
-                    tx,
-                    ty,
-                    tz,
-                )
-                tn += 1
-            else:
-                overflow = True
-        # 10. zero-order hold + physics
-        ctrl[0] = h0
-        ctrl[1] = h1
-        ctrl[2] = h2
-        if moving:
-            tx += tvx * ts
-            ty += tvy * ts
-            tz += tvz * ts
-            spring[sx] = tx - hx
-            spring[sy] = ty - hy
-            spring[sz] = tz - hz
+        out[0] = c0
+        out[1] = c1
+        out[2] = c2
+        out[3] = res.energy
+        out[4] = res.dissipated
+        out[5] = res.alpha
+        out[6] = res.alpha_o
+        actuate(cfg, st, tk, io, out, pend, buf, ctrl, spring, idx, acc)
         step(model, data, nsub)
-        tick += 1
-        done += 1
-    # write the carried state back
-    loop._q_true = (p0, p1, p2)
-    loop._q_enc = (o0, o1, o2)
-    loop._vel = (w0, w1, w2)
-    loop._tau_held = (h0, h1, h2)
-    loop._tau_amp = (y0, y1, y2)
-    loop._hist_i = hi
-    loop._pending_i = pi_
-    loop._x_prev = (xp, yp, zp)
-    loop._f_held_cart = (fh0, fh1, fh2)
-    loop.energy_true = e_true
-    loop.tick = tick
-    loop.target = (tx, ty, tz)
-    tb.n = tn
-    tb.overflow = overflow
-    loop.last_penetration = pen
-    loop.last_tau_cmd = (k0, k1, k2)
-    if done:
-        loop.last_x = (xp, yp, zp)
-        loop.last_alpha = ok.alpha
-        loop.last_alpha_o = ok.alpha_o
-        loop.last_energy_after = ok.energy + ok.dissipated
-        if not diverged:
-            # what the operator perceives after the run: J·q̇ and J⁻ᵀ τ_applied at the last read
-            i00, i01, i02, i10, i11, i12, i20, i21, i22 = inv3(
-                a00, a01, a02, a10, a11, a12, a20, a21, a22
-            )
-            loop.last_xdot = (
-                (i00 * b0) * w0 + (i01 * b1) * w1 + (i02 * b2) * w2,
-                (i10 * b0) * w0 + (i11 * b1) * w1 + (i12 * b2) * w2,
-                (i20 * b0) * w0 + (i21 * b1) * w1 + (i22 * b2) * w2,
-            )
-            u0 = h0 / b0
-            u1 = h1 / b1
-            u2 = h2 / b2
-            loop.last_force = (
-                a00 * u0 + a10 * u1 + a20 * u2,
-                a01 * u0 + a11 * u1 + a21 * u2,
-                a02 * u0 + a12 * u1 + a22 * u2,
-            )
-    stats = RunStats(done, n_contact, n_viol, excess * ts, n_inv, dissipated, n_scaled, max_pen)
-    return stats, diverged
+    if acc[A_DONE] and not code and not diverged:
+        stages.finish_run(cfg, st, tk, acc)
+    return _stats(acc, loop.ts), diverged or _reason(loop, code)

@@ -83,6 +83,13 @@ class TraceBuffer:
         self.buf: np.ndarray | None = None
         self.n = 0
         self.overflow = False
+        self._empty = np.zeros((0, TRACE_WIDTH))
+
+    @property
+    def buf_or_empty(self) -> np.ndarray:
+        """The rows, or an empty ``(0, TRACE_WIDTH)`` array when recording is off (what the
+        tick's stages take: 0 rows means no recording)."""
+        return self._empty if self.buf is None else self.buf
 
     def enable(self, capacity: int) -> None:
         """Record from now on into at least ``capacity`` rows (reuses a large enough buffer).
