@@ -54,7 +54,7 @@ def _compiled_step_s(
         for k in range(n):
             pc.set_geometry(pull_dir[k], inertia[k])
             kernels.geometry_into(pc, row)
-            geom[k] = row[kernels.P_PULL :]
+            geom[k] = row[kernels.P_PULL : kernels.P_DRAIN]
 
         def run(st: np.ndarray, k: int) -> None:
             kernels.pc_run_geometry(pc_id, params, st, f_ref[:k], v[:k], f_max[:k], geom[:k], outs)
@@ -157,22 +157,15 @@ def bench_controllers(n_ticks: int = 10_000, seed: int = 0, qp_ticks: int | None
         fm = [f_max[k] for k in range(reps)]
         gs = [pull_dir[k] for k in range(reps)]
         ms = [inertia[k] for k in range(reps)]
-        args = [
-            (*f_ref[k].tolist(), *v[k].tolist(), float(energy[k]), *f_max[k].tolist())
-            for k in range(reps)
-        ]
-        kern = pc._k3
         step = pc.step
         if geometric:
             # set_geometry (3-4 µs) is as large as the step: time it in rounds interleaved with
-            # set_geometry + step (and + the float kernel) and take the median of the
-            # per-round differences, so that a slow stretch of the machine cancels
+            # set_geometry + step and take the median of the per-round differences, so that a
+            # slow stretch of the machine cancels
             geo_only = partial(_geo_loop, pc, gs, ms, None, None)
             geo_step = partial(_geo_loop, pc, gs, ms, step, list(zip(fr, vv, fm, strict=True)))
-            geo_kernel = partial(_geo_loop, pc, gs, ms, kern, args)
             rounds = GEOMETRY_ROUNDS if not is_qp else 1
             t_geo, best = _paired(geo_only, geo_step, rounds, reps)
-            _, t_kernel = _paired(geo_only, geo_kernel, rounds, reps)
             if not is_qp:
                 t_set = t_geo
         else:
@@ -183,11 +176,6 @@ def bench_controllers(n_ticks: int = 10_000, seed: int = 0, qp_ticks: int | None
                 for k in range(reps):
                     step(fr[k], vv[k], fm[k])
                 best = min(best, (_clock() - t0) / reps)
-            # The float kernel alone (what a loop holding plain floats pays), 3-DoF.
-            t0 = _clock()
-            for a in args:
-                kern(*a)
-            t_kernel = (_clock() - t0) / reps
         timings[name] = best
         t_compiled = _compiled_step_s(
             pc, f_ref[:reps], v[:reps], f_max[:reps], pull_dir[:reps], inertia[:reps]
@@ -208,20 +196,20 @@ def bench_controllers(n_ticks: int = 10_000, seed: int = 0, qp_ticks: int | None
             pull_g[k] = float(r.f_cmd @ g) < -1e-9 * float(f_ref[k] @ g)
         shares[name] = share.mean()
         rows.append(
-            (name, geometric, best * 1e6, t_kernel * 1e6, t_compiled, share.mean(), out.mean(),
-             pull.mean(), pull_g.mean())
+            (name, geometric, best * 1e6, t_compiled, share.mean(), out.mean(), pull.mean(),
+             pull_g.mean())
         )  # fmt: skip
     t_qp = timings["qp"]
     lines = [
         f"PC benchmark: {n_ticks} seeded 3-DoF ticks (seed {seed}); time = best of runs of step(), "
         "in the thread's CPU time",
         "",
-        "| controller | µs/step | µs/kernel (floats) | ns/step compiled | × faster than qp "
+        "| controller | µs/step | ns/step compiled | × faster than qp "
         "| mean share of physical limit | share of qp | ticks outside box | ticks pulling "
         "| ticks pulling along g |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
-    for name, geometric, us, uk, tc, share, out, pull, pull_g in rows:
+    for name, geometric, us, tc, share, out, pull, pull_g in rows:
         yard = shares["qp-geometry"] if geometric else shares["qp"]
         label = (
             name
@@ -230,7 +218,7 @@ def bench_controllers(n_ticks: int = 10_000, seed: int = 0, qp_ticks: int | None
         )
         ns = "n/a" if tc is None else f"{tc * 1e9:.0f}"
         lines.append(
-            f"| {label} | {us:.2f} | {uk:.2f} | {ns} | {t_qp * 1e6 / us:.0f} | {share:.3f} "
+            f"| {label} | {us:.2f} | {ns} | {t_qp * 1e6 / us:.0f} | {share:.3f} "
             f"| {share / yard:.3f} | {out:.1%} | {pull:.1%} | {pull_g:.1%} |"
         )
     lines += [
@@ -241,10 +229,10 @@ def bench_controllers(n_ticks: int = 10_000, seed: int = 0, qp_ticks: int | None
         "'ticks pulling' is f_ref·c < 0 in port coordinates, 'along g' the Cartesian wall force.",
         f"machine reference: one empty Python call = {_empty_call_ns():.0f} ns "
         "(the figures scale with it)",
+        "µs/step: the PC's Python step(), which runs its compiled form (the same source as the "
+        "loop's) when numba is installed; plain Python without it",
     ]
-    if not kernels.AVAILABLE:
-        lines.append("compiled kernels: numba is not installed (pip install haptic-gym[fast])")
-    else:
+    if kernels.AVAILABLE:
         lines.append(
             "ns/step compiled: the step kernel replayed in compiled code from a reset PC, as "
             "step() above (kernels.pc_run; pc_run_geometry with each tick's g and M for the "

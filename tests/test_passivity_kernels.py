@@ -279,36 +279,46 @@ def test_kernel_spec_maps_every_builtin_and_its_parameters():
     assert K.kernel_spec(make_controller("prioritized"))[1][1] == 0.0
     for name in KERNEL_PCS:  # the closed forms read no geometry: their slots stay empty
         if K.PC_IDS[name] not in K.GEOMETRY_IDS:
-            assert not K.kernel_spec(make_controller(name))[1][K.P_PULL :].any()
+            assert not K.kernel_spec(make_controller(name))[1][K.P_PULL : K.P_DRAIN].any()
 
 
-def test_kernel_spec_carries_the_horizons_drain_and_refuses_it_elsewhere():
-    """prioritized-active-set's drain Ts/H travels in params[2] (0.0 for horizon=None); a
-    drain set on any other PC has no kernel to run it, so that PC takes the Python tick."""
+def test_kernel_spec_carries_the_horizons_drain_for_any_pc():
+    """The horizon's drain Ts/H travels in params[P_DRAIN] (0.0 for horizon=None); the compiled
+    step applies the horizon's demand (PassivityController.demand_energy) whatever the PC, so a
+    drain set on another PC runs compiled and decides what its Python general path decides."""
     pas = make_controller("prioritized-active-set", ts=2e-4, horizon=1e-3)
-    assert K.kernel_spec(pas)[1][2] == pytest.approx(0.2, rel=1e-15)
+    assert K.kernel_spec(pas)[1][K.P_DRAIN] == pytest.approx(0.2, rel=1e-15)
     plain = make_controller("prioritized-active-set", horizon=None)
-    assert K.kernel_spec(plain)[1][2] == 0.0
+    assert K.kernel_spec(plain)[1][K.P_DRAIN] == 0.0
+    rng = np.random.default_rng(7)
     for name in KERNEL_PCS:
-        if name == "prioritized-active-set":
-            continue
-        pc = make_controller(name)
-        pc._drain = 0.1
-        assert K.kernel_spec(pc) is None, name
+        fast, ref = make_controller(name), make_controller(name)
+        fast._drain = ref._drain = 0.1
+        assert K.kernel_spec(fast) is not None, name
+        for _ in range(50):
+            f, v = rng.normal(size=3), rng.normal(size=3)
+            m = np.abs(f) + rng.uniform(0.1, 2.0, size=3)
+            a = fast.step(f, v, m).copy()
+            b = ref._step_general(f, v, m, None, None).copy()
+            np.testing.assert_allclose(a.f_cmd, b.f_cmd, rtol=1e-12, atol=1e-15, err_msg=name)
+            assert a.energy == pytest.approx(b.energy, rel=1e-12, abs=1e-15), name
+            assert a.dissipated == pytest.approx(b.dissipated, rel=1e-12, abs=1e-15), name
 
 
 def test_kernel_spec_carries_the_geometry_the_pc_holds():
     pas = make_controller("prioritized-active-set", mass=0.25)
     params = K.kernel_spec(pas)[1]
     assert params[K.P_PULL] == 0.0  # no pull direction: g = f_ref
-    np.testing.assert_array_equal(params[K.P_MINV :], [4.0, 0.0, 0.0, 4.0, 0.0, 4.0])  # 1/mass
+    np.testing.assert_array_equal(
+        params[K.P_MINV : K.P_DRAIN], [4.0, 0.0, 0.0, 4.0, 0.0, 4.0]
+    )  # 1/mass
     g = np.array([1.0, -2.0, 0.5])
     inertia = np.array([[4.0, 2.0, 0.0], [2.0, 4.0, 1.0], [0.0, 1.0, 3.0]]) * 1e-3
     pas.set_geometry(g, inertia)
     params = K.kernel_spec(pas)[1]
     assert params[K.P_PULL] == 1.0
     np.testing.assert_array_equal(params[K.P_G : K.P_G + 3], g)
-    w00, w01, w02, w11, w12, w22 = params[K.P_MINV :]
+    w00, w01, w02, w11, w12, w22 = params[K.P_MINV : K.P_DRAIN]
     w = np.array([[w00, w01, w02], [w01, w11, w12], [w02, w12, w22]])
     np.testing.assert_allclose(w, np.linalg.inv(inertia), rtol=1e-12)
     pas.set_geometry(np.array([1.0, 2.0]))  # 2-D: its _k3 refuses it, so there is no kernel
@@ -321,7 +331,7 @@ def test_kernel_spec_carries_the_geometry_the_pc_holds():
         qp.set_geometry(np.array([0.0, 0.0, 2.0]), np.eye(3))
         params = K.kernel_spec(qp)[1]
         assert params[K.P_PULL] == 1.0 and params[K.P_G + 2] == 2.0
-        assert not params[K.P_MINV :].any()  # qp ignores the inertia
+        assert not params[K.P_MINV : K.P_DRAIN].any()  # qp ignores the inertia
 
 
 def test_kernel_spec_refuses_plug_ins_and_subclasses():
@@ -607,7 +617,7 @@ def test_pc_run_geometry_replays_set_geometry_and_step(name, kw):
         ms.append(inertia)
         pc.set_geometry(g, inertia)
         assert K.geometry_into(pc, row)
-        geom[k] = row[K.P_PULL :]
+        geom[k] = row[K.P_PULL : K.P_DRAIN]
     outs = np.zeros((n, K.OUT_SIZE))
     assert K.pc_run_geometry(pc_id, params, state, f_ref, v, f_max, geom, outs) == -1
     pc.reset(-1e-3)

@@ -6,18 +6,15 @@ The derivation is in :class:`PrioritizedActiveSet`'s docstring and in ``docs/con
 from __future__ import annotations
 
 import math
-from math import sqrt
 
 import numpy as np
 
 from haptic_gym.passivity.base import DIRECTION_EPS, VV_REST, PassivityController
 from haptic_gym.passivity.controllers import sampled_damper_cap
+from haptic_gym.passivity.kernels import FREE_PULL_EPS
 
 _INF = math.inf
 
-#: A pull direction whose free part has ``g_Fᵀg_F`` below this share of ``gᵀg`` (|g_F| < 1e-15
-#: |g|) no longer constrains the free axes: a move along them changes ``g·c`` by rounding only.
-FREE_PULL_EPS = 1e-30
 
 #: Default ``horizon`` of :class:`PrioritizedActiveSet` (s): the observer's reservoir drains over
 #: about 10 ticks at 5 kHz instead of in one (the torque jump of a PC that waits for ``E < 0``).
@@ -131,6 +128,7 @@ class PrioritizedActiveSet(PassivityController):
     """
 
     name = "prioritized-active-set"
+    kernel = "prioritized-active-set"
     summary = (
         "ours: prioritized along f_ref, then an exact active-set walk on the box; no pull "
         "along the port's g; no-reversal damper bound from the inertia; the reservoir drains "
@@ -198,6 +196,13 @@ class PrioritizedActiveSet(PassivityController):
             sym = 0.5 * (inertia + inertia.T)
             self._minv = np.linalg.inv(sym)
 
+    def _kernel_minv(self) -> tuple[float, ...] | None:
+        """``M⁻¹``'s upper triangle ``(00, 01, 02, 11, 12, 22)`` as derived from the inertia (the
+        compiled form's six floats), or None for an inertia that is not 3-D."""
+        if not self._w3:
+            return None
+        return (self._w00, self._w01, self._w02, self._w11, self._w12, self._w22)
+
     def _minv_n(self, n: int) -> np.ndarray | float:
         """``M⁻¹`` for the numpy path: a scalar ``1/m`` or an ``(n, n)`` matrix."""
         minv = self._minv
@@ -227,201 +232,6 @@ class PrioritizedActiveSet(PassivityController):
         return g
 
     # ------------------------------------------------------------------ n = 3, floats
-    def _k3(self, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
-        # Written out in floats, no sub-calls: this is the 5 kHz fast path; _kn is the reference.
-        ts = self.ts
-        if self._pull is None:
-            g0, g1, g2 = f0, f1, f2
-        elif self._g3:
-            g0, g1, g2 = self._gx, self._gy, self._gz
-        else:
-            self._pull_n(np.zeros(3))  # raises, naming the dimensions
-        if not self._w3:
-            self._minv_n(3)  # raises, naming the dimensions
-        w00 = self._w00
-        w01 = self._w01
-        w02 = self._w02
-        w11 = self._w11
-        w12 = self._w12
-        w22 = self._w22
-        demand = -e
-        ff = f0 * f0 + f1 * f1 + f2 * f2
-        vv = v0 * v0 + v1 * v1 + v2 * v2
-        gg = g0 * g0 + g1 * g1 + g2 * g2
-        gf = g0 * f0 + g1 * f1 + g2 * f2
-        c0, c1, c2 = f0, f1, f2
-        d0 = d1 = d2 = 0.0
-        a = ao = diss = 0.0
-        # ---- stage 1: along f
-        if ff > VV_REST:
-            fv = f0 * v0 + f1 * v1 + f2 * v2
-            p = fv / ff
-            vfv = fv * p
-            if vfv > VV_REST:
-                a = demand / (ts * vfv)
-                fw = (
-                    w00 * f0 * f0
-                    + w11 * f1 * f1
-                    + w22 * f2 * f2
-                    + 2.0 * (w01 * f0 * f1 + w02 * f0 * f2 + w12 * f1 * f2)
-                )
-                t = ff / (ts * fw)
-                if a > t:
-                    a = t
-                if p > 0.0:
-                    if a * p > 1.0:
-                        a = 1.0 / p
-                elif gg > VV_REST and gf < 0.0:
-                    a = 0.0
-                else:  # amplifying f by (1 + alpha|p|): ratio test on each axis
-                    q = -p
-                    if f0 != 0.0 and (1.0 + a * q) * abs(f0) > m0:
-                        a = (m0 / abs(f0) - 1.0) / q
-                    if f1 != 0.0 and (1.0 + a * q) * abs(f1) > m1:
-                        a = (m1 / abs(f1) - 1.0) / q
-                    if f2 != 0.0 and (1.0 + a * q) * abs(f2) > m2:
-                        a = (m2 / abs(f2) - 1.0) / q
-                    if a < 0.0:
-                        a = 0.0
-                s = 1.0 - a * p
-                if s < 0.0:
-                    s = 0.0
-                c0 = s * f0
-                c1 = s * f1
-                c2 = s * f2
-                d0 = c0 - f0
-                d1 = c1 - f1
-                d2 = c2 - f2
-                diss = ts * a * vfv
-                demand -= diss
-        # ---- stages 2 and 3: the walk over the active set
-        floor = gf if gf < 0.0 else 0.0
-        keep = slack = gg > VV_REST
-        fr0 = fr1 = fr2 = True
-        # the whole-force bound's state: qd = dᵀM⁻¹d and pd = -v·d, kept up to date per step
-        qd = (
-            w00 * d0 * d0
-            + w11 * d1 * d1
-            + w22 * d2 * d2
-            + 2.0 * (w01 * d0 * d1 + w02 * d0 * d2 + w12 * d1 * d2)
-        )
-        pd = diss / ts
-        for _ in range(6):  # <= 3 saturations, 2 switches, 1 last step
-            if demand <= 0.0:
-                break
-            u0 = v0 if fr0 else 0.0
-            u1 = v1 if fr1 else 0.0
-            u2 = v2 if fr2 else 0.0
-            if keep:
-                h0 = g0 if fr0 else 0.0
-                h1 = g1 if fr1 else 0.0
-                h2 = g2 if fr2 else 0.0
-                hh = h0 * h0 + h1 * h1 + h2 * h2
-                if hh > FREE_PULL_EPS * gg:
-                    k = (h0 * u0 + h1 * u1 + h2 * u2) / hh
-                    u0 -= k * h0
-                    u1 -= k * h1
-                    u2 -= k * h2
-                    k = (h0 * u0 + h1 * u1 + h2 * u2) / hh  # twice: see _kn
-                    u0 -= k * h0
-                    u1 -= k * h1
-                    u2 -= k * h2
-            uu = u0 * u0 + u1 * u1 + u2 * u2
-            if uu <= DIRECTION_EPS * vv or uu <= VV_REST:
-                if slack:
-                    slack = keep = False
-                    continue
-                break
-            z0 = w00 * u0 + w01 * u1 + w02 * u2
-            z1 = w01 * u0 + w11 * u1 + w12 * u2
-            z2 = w02 * u0 + w12 * u1 + w22 * u2
-            su = u0 * z0 + u1 * z1 + u2 * z2
-            r = d0 * z0 + d1 * z1 + d2 * z2
-            da = demand / (ts * uu)
-            t = uu / (ts * su)
-            if da > t:
-                da = t
-            # room left in the whole-force bound (damper_room), only when da would break it
-            b = ts * r + 0.5 * uu
-            h = ts * qd - pd
-            if h > 0.0:
-                h = 0.0
-            if (ts * su * da - 2.0 * b) * da + h > 0.0:
-                root = sqrt(b * b - ts * su * h)
-                if b >= 0.0:
-                    t = (b + root) / (ts * su)
-                else:
-                    t = -h / (root - b) if root - b > 0.0 else 0.0
-                if da > t:
-                    da = t
-            # box ratio test on the free axes (first minimum, as the numpy path)
-            hit = -1
-            best = _INF
-            if fr0 and u0 != 0.0:
-                best = ((m0 + c0) / u0) if u0 > 0.0 else ((m0 - c0) / -u0)
-                hit = 0
-            if fr1 and u1 != 0.0:
-                t = ((m1 + c1) / u1) if u1 > 0.0 else ((m1 - c1) / -u1)
-                if t < best:
-                    best = t
-                    hit = 1
-            if fr2 and u2 != 0.0:
-                t = ((m2 + c2) / u2) if u2 > 0.0 else ((m2 - c2) / -u2)
-                if t < best:
-                    best = t
-                    hit = 2
-            if best <= da:
-                da = best if best > 0.0 else 0.0
-            else:
-                hit = -1
-            lands = False  # stage 3 reaches g·c = floor
-            if not keep and gg > VV_REST:
-                gu = g0 * u0 + g1 * u1 + g2 * u2
-                room = g0 * c0 + g1 * c1 + g2 * c2 - floor
-                if gu > 0.0 and room <= da * gu:
-                    da = room / gu if room > 0.0 else 0.0
-                    hit = -1
-                    lands = True
-            c0 -= da * u0
-            c1 -= da * u1
-            c2 -= da * u2
-            d0 -= da * u0
-            d1 -= da * u1
-            d2 -= da * u2
-            qd += (da * su - 2.0 * r) * da
-            pd += da * uu
-            gained = ts * da * uu
-            diss += gained
-            demand -= gained
-            if ao == 0.0:
-                ao = da
-            if lands:
-                keep = True
-                continue
-            if hit < 0:
-                if slack and demand > 0.0:
-                    slack = keep = False
-                    continue
-                break
-            if hit == 0:
-                c0 = -m0 if u0 > 0.0 else m0
-                d0 = c0 - f0
-                fr0 = False
-            elif hit == 1:
-                c1 = -m1 if u1 > 0.0 else m1
-                d1 = c1 - f1
-                fr1 = False
-            else:
-                c2 = -m2 if u2 > 0.0 else m2
-                d2 = c2 - f2
-                fr2 = False
-        # clamp: changes nothing but rounding error
-        c0 = m0 if c0 > m0 else (-m0 if c0 < -m0 else c0)
-        c1 = m1 if c1 > m1 else (-m1 if c1 < -m1 else c1)
-        c2 = m2 if c2 > m2 else (-m2 if c2 < -m2 else c2)
-        return c0, c1, c2, diss, a, ao
-
-    # ------------------------------------------------------------------ any n
     def _kn(self, f, v, e, m):
         ts = self.ts
         n = f.shape[0]

@@ -7,39 +7,42 @@ from typing import ClassVar
 
 import numpy as np
 
+from haptic_gym.passivity import kernels
+from haptic_gym.passivity.kernels import (
+    DIRECTION_EPS,
+    FORCE_CEILING,
+    MAX_MAGNITUDE,
+    OUT_SIZE,
+    P_DX_FROM_V,
+    STATE_SIZE,
+    VV_REST,
+)
 from haptic_gym.passivity.observer import EnergyObserver
-from haptic_gym.passivity.result import Dissipation
+from haptic_gym.passivity.result import Dissipation, OutView
 
-#: Velocities whose squared component along a stage's direction is below this share of ``vᵀv``
-#: (|v_dir| < 1e-6 |v|) are treated as zero: such a direction is known mostly to rounding error,
-#: and a box-limited damping along it could dissipate at most ``Ts·Σf_max·1e-6·|v|`` anyway.
-DIRECTION_EPS = 1e-12
+__all__ = [
+    "DIRECTION_EPS",
+    "FORCE_CEILING",
+    "KEEP",
+    "MAX_MAGNITUDE",
+    "SYMMETRY_RTOL",
+    "VV_REST",
+    "PassivityController",
+    "check_energy",
+    "check_inputs",
+]
 
-#: A velocity with ``vᵀv`` below this (|v| < 1e-15 m/s or rad/s) is at rest: no damping can
-#: dissipate through it, and dividing by it would overflow. Likewise a reference with ``fᵀf``
-#: below it (|f| < 1e-15 N or N·m) has no direction and counts as ``f_ref = 0``.
-VV_REST = 1e-30
-
-#: Largest magnitude accepted for an entry of ``f_ref``, ``v`` and ``f_max`` (N or N·m, m/s or
-#: rad/s); ``dx`` and ``f_held`` only enter the observer's work, which must stay finite.
-#: Inside it every built-in PC returns finite commands for any finite energy (squares and
-#: products such as ``Ts·f_max·|v|`` stay below 1e200, far from float64 overflow); beyond it
-#: the kernels' ``vᵀv`` and ``fᵀf`` can overflow to inf and give NaN commands, so such inputs
-#: are refused with a ``ValueError`` naming the entry.
-MAX_MAGNITUDE = 1e100
 _MAX_SQ = MAX_MAGNITUDE * MAX_MAGNITUDE
-
-#: The largest damping command (N or N·m) the unbounded PCs (``tdpa``, ``reference-direction``)
-#: ask for: their damping would pay any demand in one tick, which for a huge demand on a
-#: near-rest velocity is a force beyond float64 (inf, then NaN in ``inf·0``). No device renders
-#: 1e200 N; the cap keeps the arithmetic finite for any finite energy and changes nothing else.
-FORCE_CEILING = 1e200
+_ND = np.ndarray
 
 #: Default of :meth:`PassivityController.set_geometry`'s ``inertia``: keep what was set before.
 KEEP = object()
 
 #: Relative asymmetry ``max|M - Mᵀ| / max|M|`` above which an inertia is refused as not symmetric.
 SYMMETRY_RTOL = 1e-9
+
+
+_pc_step = kernels.pc_step_checked
 
 
 def _as_vector(name: str, x: object, bounded: bool = False) -> np.ndarray:
@@ -114,8 +117,12 @@ class PassivityController:
     ``-Ts·d·v >= 0``. Coordinates are the port's: joint torques and joint rates, or Cartesian
     forces and velocities; the PC never needs to know which.
 
-    Subclasses implement ``_k3`` (three axes, plain floats: the fast path a 5 kHz loop uses) and
-    ``_kn`` (any number of axes, numpy); both are only called with ``energy < 0``.
+    A built-in PC's arithmetic is written once, as a function in
+    :mod:`haptic_gym.passivity.kernels` (numba-compiled when numba is installed, plain Python
+    otherwise) that its class names in ``kernel``; ``step`` and ``dissipate`` on three axes run
+    it. ``_kn`` (any number of axes, numpy) is the reference it is tested against. A plug-in
+    implements ``_kn``, and optionally ``_k3`` (three axes, plain floats); both are only called
+    with ``energy < 0``.
 
     Args:
         ts: Sample time of the loop (s).
@@ -128,16 +135,22 @@ class PassivityController:
     #: True when the PC reads the port geometry: the loop then calls :meth:`set_geometry`
     #: before ``step`` (PCs that ignore it leave this False and the loop skips the call).
     uses_geometry: ClassVar[bool] = False
+    #: The name of this class's compiled form in :data:`haptic_gym.passivity.kernels.PC_IDS`
+    #: (declared by the class itself: a subclass, which may override the arithmetic, does not
+    #: inherit it).
+    kernel: ClassVar[str | None] = None
 
     def __init__(self, ts: float = 2e-4, observer: str = "displacement") -> None:
         if isinstance(ts, (bool, np.bool_)):  # True would pass as 1.0 s
             raise ValueError(f"ts must be a finite sample time > 0 s, got {ts!r}")
-        self.observer = EnergyObserver(ts, observer)
-        self.ts = self.observer.ts
-        self._res = Dissipation(np.zeros(3))
-        self._out = memoryview(self._res.f_cmd)  # item writes cost less than ndarray's
+        #: ``[energy (J), f_held (3)]``: the observer's energy and the last 3-D command, the
+        #: state the compiled step reads and writes (the observer keeps its energy here).
+        self._kstate = np.zeros(STATE_SIZE)
+        self._kout = np.zeros(OUT_SIZE)
+        self._observer = EnergyObserver(ts, observer, store=self._kstate)
+        self.ts = self._observer.ts
         self._held: np.ndarray | None = None
-        self._h0 = self._h1 = self._h2 = 0.0
+        self._fast_views()
         #: Pull direction ``g`` (port coordinates) or None: then ``g = f_ref``.
         self._pull: np.ndarray | None = None
         #: Port inertia: an (n, n) matrix, a scalar (``m·I``) or None (the PC's fallback).
@@ -146,20 +159,44 @@ class PassivityController:
         #: 0.0: the plain demand ``-E``, acting only when ``E < 0``.
         self._drain = 0.0
 
+    def _fast_views(self) -> None:
+        """The compiled step's views onto the state (rebuilt after unpickling: views do not
+        survive a pickle) and its parameters (built on the first ``step``)."""
+        self._kheld = self._kstate[1:4]
+        self._kzero = np.zeros(3)
+        self._res = self._kres = OutView(self._kout)
+        self._kp: np.ndarray | bool | None = None  # params; False: no compiled form
+        self._kid = -1
+        self._dxv = False
+
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
-        state.pop("_out", None)  # a memoryview does not pickle; rebuilt on load
+        for k in ("_kheld", "_kzero", "_kp", "_kid", "_dxv", "_kres"):
+            state.pop(k, None)
         return state
 
     def __setstate__(self, state: dict) -> None:
+        res = state["_res"]
         self.__dict__.update(state)
-        self._out = memoryview(self._res.f_cmd)
+        self._fast_views()
+        if res.f_cmd.shape != (3,):
+            self._res = res
+
+    @property
+    def observer(self) -> EnergyObserver:
+        """The energy observer (:class:`~haptic_gym.passivity.observer.EnergyObserver`)."""
+        return self._observer
+
+    @observer.setter
+    def observer(self, obs: EnergyObserver) -> None:
+        self._observer = obs
+        self._kp = None  # the compiled step reads the observer's energy from _kstate only
 
     # ------------------------------------------------------------------ state
     @property
     def energy(self) -> float:
         """Energy booked by the observer so far (J)."""
-        return self.observer.energy
+        return self._observer.energy
 
     def reset(self, energy: float = 0.0) -> None:
         """Start a new episode: observer energy ``energy`` J, no force held.
@@ -169,9 +206,10 @@ class PassivityController:
                 ``NaN < 0`` is false on every tick).
         """
         e = check_energy(energy)
-        self.observer.reset(e)
+        self._observer.reset(e)
         self._held = None
-        self._h0 = self._h1 = self._h2 = 0.0
+        self._kheld[:] = 0.0
+        self._kp = None  # parameters are read again at the next step
 
     # ------------------------------------------------------------------ geometry
     def set_geometry(self, pull_dir: object, inertia: object = KEEP) -> None:
@@ -214,6 +252,9 @@ class PassivityController:
         if changed:
             self._inertia = self._checked_inertia(inertia)
         self._geometry_changed(changed)
+        kp = self._kp
+        if kp is not None and kp is not False and not kernels.geometry_into(self, kp):
+            self._kp = False  # geometry the compiled form cannot take: the general path
 
     def _checked_inertia(self, inertia: object) -> np.ndarray | float | None:
         """The inertia to store: None, a float, or the kept buffer holding a validated copy."""
@@ -292,32 +333,44 @@ class PassivityController:
         if e >= 0.0:
             return Dissipation(f.copy(), e)
         if f.shape[0] == 3:
-            f0, f1, f2 = f.tolist()
-            v0, v1, v2 = vv.tolist()
-            m0, m1, m2 = m.tolist()
-            c0, c1, c2, diss, a, ao = self._k3(f0, f1, f2, v0, v1, v2, e, m0, m1, m2)
-            return Dissipation(np.array([c0, c1, c2]), e, diss, a, ao)
+            kp = self._fast_params()
+            if kp is not False:
+                out = np.zeros(OUT_SIZE)
+                kernels.pc_dissipate(self._kid, kp, f, vv, e, m, out)
+                c0, c1, c2, _, diss, a, ao = out.tolist()
+                return Dissipation(out[:3].copy(), e, diss, a, ao)
+            k3 = getattr(self, "_k3", None)
+            if k3 is not None:  # a plug-in's three-axis form
+                f0, f1, f2 = f.tolist()
+                v0, v1, v2 = vv.tolist()
+                m0, m1, m2 = m.tolist()
+                c0, c1, c2, diss, a, ao = k3(f0, f1, f2, v0, v1, v2, e, m0, m1, m2)
+                return Dissipation(np.array([c0, c1, c2]), e, diss, a, ao)
         c, diss, a, ao = self._kn(f, vv, e, m)
         return Dissipation(c, e, diss, a, ao)
 
-    def _k3(
-        self,
-        f0: float,
-        f1: float,
-        f2: float,
-        v0: float,
-        v1: float,
-        v2: float,
-        e: float,
-        m0: float,
-        m1: float,
-        m2: float,
-    ) -> tuple[float, float, float, float, float, float]:
-        c, diss, a, ao = self._kn(
-            np.array([f0, f1, f2]), np.array([v0, v1, v2]), e, np.array([m0, m1, m2])
-        )
-        c0, c1, c2 = c.tolist()
-        return c0, c1, c2, diss, a, ao
+    def _fast_params(self) -> np.ndarray | bool:
+        """The compiled form's parameters for this PC's own ``step`` (built once, and again
+        after a reset or a new observer), or False when its class declares no compiled form
+        (a plug-in, a subclass) or it holds what the compiled form cannot take."""
+        kp = self._kp
+        if kp is None:
+            spec = kernels.kernel_spec(self, dx_from_v=self._dxv)
+            if spec is None:
+                kp = False
+            else:
+                self._kid, kp = spec[0], spec[1]
+            self._kp = kp
+        return kp
+
+    def _kernel_cap(self) -> float:
+        """The one scalar the compiled form reads (a damping cap, port units): none here."""
+        return math.inf
+
+    def _take_out(self, out: np.ndarray) -> None:
+        """Set the reused :class:`Dissipation` from a compiled step's ``out``."""
+        self._res = self._kres
+        self._kout[:] = out[:OUT_SIZE]
 
     def _kn(
         self, f: np.ndarray, v: np.ndarray, e: float, m: np.ndarray
@@ -367,18 +420,58 @@ class PassivityController:
         Returns:
             This controller's :class:`Dissipation`, overwritten by the next call.
         """
+        kp = self._kp
+        if kp is None:
+            kp = self._fast_params()
+        if (
+            kp is not False
+            and type(f_ref) is _ND
+            and type(v) is _ND
+            and type(f_max) is _ND
+            and self._held is None
+        ):
+            if dx is None:
+                if not self._dxv:
+                    kp[P_DX_FROM_V] = 1.0  # type: ignore[index]
+                    self._dxv = True
+                dx = self._kzero
+            elif self._dxv:
+                kp[P_DX_FROM_V] = 0.0  # type: ignore[index]
+                self._dxv = False
+            if f_held is None:
+                f_held = self._kheld
+            if type(dx) is _ND and type(f_held) is _ND:
+                try:
+                    status = _pc_step(
+                        self._kid, kp, self._kstate, f_ref, v, f_max, dx, f_held, self._kout
+                    )
+                except Exception:  # an array numba cannot type (2-D, another dtype): below
+                    status = -1
+                if status == 0:
+                    self._res = res = self._kres
+                    return res
+            if dx is self._kzero:
+                dx = None
+            if f_held is self._kheld:
+                f_held = None
+        if kp is False:
+            return self._step_floats(f_ref, v, f_max, dx, f_held)
+        return self._step_general(f_ref, v, f_max, dx, f_held)
+
+    def _step_floats(self, f_ref, v, f_max, dx, f_held) -> Dissipation:
+        """One 3-D tick in plain floats, for a PC without a compiled form (a plug-in)."""
         try:
             if self._res.f_cmd.shape[0] != 3:
                 raise ValueError  # the last call had another dimension: rebuild there
             f0, f1, f2 = f_ref.tolist()  # type: ignore[union-attr]
             v0, v1, v2 = v.tolist()  # type: ignore[union-attr]
             m0, m1, m2 = f_max.tolist()  # type: ignore[union-attr]
-            obs = self.observer
+            obs = self._observer
             if obs.power:
                 w = obs.ts * (f0 * v0 + f1 * v1 + f2 * v2)
             else:
                 if f_held is None:
-                    h0, h1, h2 = self._h0, self._h1, self._h2
+                    h0, h1, h2 = self._kheld.tolist()
                 else:
                     h0, h1, h2 = f_held.tolist()
                 if dx is None:
@@ -404,24 +497,36 @@ class PassivityController:
             out = obs.ts * (f0 * v0 + f1 * v1 + f2 * v2)
             ea = (e * dr if e > 0.0 else e) - (out if out > 0.0 else 0.0)
         if ea < 0.0:
-            c0, c1, c2, diss, a, ao = self._k3(f0, f1, f2, v0, v1, v2, ea, m0, m1, m2)
+            c0, c1, c2, diss, a, ao = self._k3_or_kn(f0, f1, f2, v0, v1, v2, ea, m0, m1, m2)
             if obs.power:
                 obs.energy = e + diss
         else:
             c0, c1, c2, diss, a, ao = f0, f1, f2, 0.0, 0.0, 0.0
-        self._h0 = c0
-        self._h1 = c1
-        self._h2 = c2
-        out = self._out
+        out = self._kout
         out[0] = c0
         out[1] = c1
         out[2] = c2
+        h = self._kheld
+        h[0] = c0
+        h[1] = c1
+        h[2] = c2
         res = self._res
         res.energy = e
         res.dissipated = diss
         res.alpha = a
         res.alpha_o = ao
         return res
+
+    def _k3_or_kn(self, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
+        """A plug-in's three-axis decision: its ``_k3`` when it has one, else its ``_kn``."""
+        k3 = getattr(self, "_k3", None)
+        if k3 is not None:
+            return k3(f0, f1, f2, v0, v1, v2, e, m0, m1, m2)
+        c, diss, a, ao = self._kn(
+            np.array([f0, f1, f2]), np.array([v0, v1, v2]), e, np.array([m0, m1, m2])
+        )
+        c0, c1, c2 = c.tolist()
+        return c0, c1, c2, diss, a, ao
 
     def _step_general(
         self,
@@ -433,13 +538,13 @@ class PassivityController:
     ) -> Dissipation:
         f, vv, _, m = check_inputs(f_ref, v, 0.0, f_max)
         n = f.shape[0]
-        obs = self.observer
+        obs = self._observer
         if obs.power:
             w = obs.work(f, vv)
         else:
             if f_held is None:
                 if n == 3 and self._held is None:
-                    held = np.array([self._h0, self._h1, self._h2])
+                    held = self._kheld.copy()
                 elif self._held is not None and self._held.shape == f.shape:
                     held = self._held
                 else:  # first tick, or the dimension changed: nothing was held in this port
@@ -458,13 +563,12 @@ class PassivityController:
         res.energy = e
         obs.book(res.dissipated)
         if n == 3:
-            self._h0, self._h1, self._h2 = res.f_cmd.tolist()
+            self._kheld[:] = res.f_cmd
             self._held = None
         else:
             self._held = res.f_cmd.copy()
         if self._res.f_cmd.shape != res.f_cmd.shape:
-            self._res = Dissipation(np.zeros(n))
-            self._out = memoryview(self._res.f_cmd)
+            self._res = self._kres if n == 3 else Dissipation(np.zeros(n))
         self._res.f_cmd[:] = res.f_cmd
         self._res.energy = res.energy
         self._res.dissipated = res.dissipated

@@ -2,8 +2,9 @@
 
 Every PC here returns ``f_cmd = f_ref + d`` and dissipates ``-Ts·d·v`` (the project's sign
 convention; the paper writes ``f̂ = -f_ref`` and ``f_cmd = f̂ + α v``). Each class has a
-three-axis fast path in plain floats (``_k3``) and a numpy path for any dimension (``_kn``);
-the tests check that both agree.
+compiled form in :mod:`haptic_gym.passivity.kernels` (named by its ``kernel``; the arithmetic
+``step`` runs) and a numpy path for any dimension (``_kn``, the reference); the tests check that
+both agree.
 """
 
 from __future__ import annotations
@@ -69,10 +70,8 @@ class NoController(PassivityController):
     """
 
     name = "none"
+    kernel = "none"
     summary = "no stabilizer: renders f_ref as it is"
-
-    def _k3(self, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
-        return f0, f1, f2, 0.0, 0.0, 0.0
 
     def _kn(self, f, v, e, m):
         return f.copy(), 0.0, 0.0, 0.0
@@ -86,27 +85,12 @@ class TDPA(PassivityController):
     """
 
     name = "tdpa"
+    kernel = "tdpa"
     summary = "Hannaford & Ryu 2002: d = -alpha v, alpha = -E/(Ts v'v), unlimited"
 
     def _cap(self, vv: float, m: np.ndarray) -> float:
         """Damping cap (port units) for ``vᵀv = vv`` and limits ``m``; none for TDPA."""
         return _INF
-
-    def _cap3(self, vv: float, m0: float, m1: float, m2: float) -> float:
-        return _INF
-
-    def _k3(self, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
-        vv = v0 * v0 + v1 * v1 + v2 * v2
-        if vv <= VV_REST:
-            return f0, f1, f2, 0.0, 0.0, 0.0
-        a = -e / (self.ts * vv)
-        cap = self._cap3(vv, m0, m1, m2)
-        if a > cap:
-            a = cap
-        cap = FORCE_CEILING / math.sqrt(vv)  # |a v| <= FORCE_CEILING
-        if a > cap:
-            a = cap
-        return f0 - a * v0, f1 - a * v1, f2 - a * v2, self.ts * a * vv, a, 0.0
 
     def _kn(self, f, v, e, m):
         vv = float(v @ v)
@@ -134,6 +118,7 @@ class SampleTimeTDPA(TDPA):
     """
 
     name = "tdpa-sample-time"
+    kernel = "tdpa-sample-time"
     summary = "TDPA with the time-based cap alpha <= 2 m / Ts (Colgate & Schenkel; Ott 2011)"
 
     def __init__(self, mass: float = 2e-3, ts: float = 2e-4, observer: str = "displacement"):
@@ -143,8 +128,8 @@ class SampleTimeTDPA(TDPA):
     def _cap(self, vv, m):
         return self.alpha_max
 
-    def _cap3(self, vv, m0, m1, m2):
-        return self.alpha_max
+    def _kernel_cap(self) -> float:
+        return float(self.alpha_max)
 
 
 class NormLimitedTDPA(TDPA):
@@ -156,13 +141,11 @@ class NormLimitedTDPA(TDPA):
     """
 
     name = "norm-limited"
+    kernel = "norm-limited"
     summary = "Porcini et al. 2023: TDPA with ||alpha v|| <= ||f_max||"
 
     def _cap(self, vv, m):
         return math.sqrt(float(m @ m) / vv)
-
-    def _cap3(self, vv, m0, m1, m2):
-        return math.sqrt((m0 * m0 + m1 * m1 + m2 * m2) / vv)
 
 
 class ReferenceDirection(PassivityController):
@@ -174,24 +157,8 @@ class ReferenceDirection(PassivityController):
     """
 
     name = "reference-direction"
+    kernel = "reference-direction"
     summary = "Preusche et al. 2003: d = -alpha F v along f_ref, unlimited"
-
-    def _k3(self, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
-        ff = f0 * f0 + f1 * f1 + f2 * f2
-        fv = f0 * v0 + f1 * v1 + f2 * v2
-        vv = v0 * v0 + v1 * v1 + v2 * v2
-        if ff <= VV_REST:
-            return f0, f1, f2, 0.0, 0.0, 0.0
-        p = fv / ff
-        vfv = fv * p
-        if vfv <= DIRECTION_EPS * vv or vfv <= VV_REST:
-            return f0, f1, f2, 0.0, 0.0, 0.0
-        a = -e / (self.ts * vfv)
-        cap = FORCE_CEILING / (abs(p) * math.sqrt(ff))  # |a p f| <= FORCE_CEILING
-        if a > cap:
-            a = cap
-        s = 1.0 - a * p
-        return s * f0, s * f1, s * f2, self.ts * a * vfv, a, 0.0
 
     def _kn(self, f, v, e, m):
         ff = float(f @ f)
@@ -229,54 +196,12 @@ class Prioritized(PassivityController):
     """
 
     name = "prioritized"
+    kernel = "prioritized"
     summary = "the paper: dissipate along f_ref (|d|<=|f_ref|), residual on (I-F)v, per-axis bound"
     #: Stage 1 also acts below ``VV_REST``, on every ``f·v != 0`` (:func:`_stage1_near_rest`).
     #: Read by the shared ``_kn``; the box PCs set it False, as their ``_k3`` keeps the skip.
     _near_rest_law = True
 
-    def _k3(self, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
-        # Written out in floats, no sub-calls but on the near-rest branch: the 5 kHz fast path.
-        ts = self.ts
-        ff = f0 * f0 + f1 * f1 + f2 * f2
-        vv = v0 * v0 + v1 * v1 + v2 * v2
-        a = diss = 0.0
-        c0, c1, c2 = f0, f1, f2
-        o0, o1, o2 = v0, v1, v2
-        if ff > VV_REST:
-            fv = f0 * v0 + f1 * v1 + f2 * v2
-            p = fv / ff
-            vfv = fv * p
-            if vfv > VV_REST:  # bounded by |f_ref|: no rounding guard needed
-                a = -e / (ts * vfv)
-                amax = ff / abs(fv)  # the paper's alpha_MAX = sqrt(f'f / v'Fv)
-                if a > amax:
-                    a = amax
-                s = 1.0 - a * p
-                if s < 0.0:
-                    s = 0.0
-                c0, c1, c2 = s * f0, s * f1, s * f2
-                diss = ts * a * vfv
-                e += diss
-            elif fv != 0.0:  # v'Fv > 0 below VV_REST: the same law, no division by v'Fv
-                a, s, diss = _stage1_near_rest(ts, ff, fv, e)
-                c0, c1, c2 = s * f0, s * f1, s * f2
-                e += diss
-            o0, o1, o2 = v0 - p * f0, v1 - p * f1, v2 - p * f2
-        if e >= 0.0:
-            return c0, c1, c2, diss, a, 0.0
-        oo = o0 * o0 + o1 * o1 + o2 * o2
-        if oo <= DIRECTION_EPS * vv or oo <= VV_REST:
-            return c0, c1, c2, diss, a, 0.0
-        ao = -e / (ts * oo)
-        if o0 != 0.0 and ao * abs(o0) > m0:  # the paper's alpha_oMAX = min_i f_max_i/|v_o,i|
-            ao = m0 / abs(o0)
-        if o1 != 0.0 and ao * abs(o1) > m1:
-            ao = m1 / abs(o1)
-        if o2 != 0.0 and ao * abs(o2) > m2:
-            ao = m2 / abs(o2)
-        return c0 - ao * o0, c1 - ao * o1, c2 - ao * o2, diss + ts * ao * oo, a, ao
-
-    # ---------------------------------------------------------------- any n
     def _kn(self, f, v, e, m):
         ts = self.ts
         ff = float(f @ f)
@@ -350,84 +275,15 @@ class PrioritizedBox(Prioritized):
     """
 
     name = "prioritized-box"
+    kernel = "prioritized-box"
     summary = "ours: prioritized, with exact ratio-test bounds on the total command (box, no pull)"
     #: Stage 1 skipped at ``vᵀFv <= VV_REST``: the ratio test on the total command keeps the box.
     _near_rest_law = False
     #: Damping cap of both stages (port units); none here, see ``prioritized-box-sampled``.
     alpha_cap = _INF
 
-    def _k3(self, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
-        ts = self.ts
-        ff = f0 * f0 + f1 * f1 + f2 * f2
-        vv = v0 * v0 + v1 * v1 + v2 * v2
-        a = diss = 0.0
-        c0, c1, c2 = f0, f1, f2
-        o0, o1, o2 = v0, v1, v2
-        if ff > VV_REST:
-            fv = f0 * v0 + f1 * v1 + f2 * v2
-            p = fv / ff
-            vfv = fv * p
-            if vfv > VV_REST:  # bounded by |f_ref|: no rounding guard needed
-                a = -e / (ts * vfv)
-                if a > self.alpha_cap:
-                    a = self.alpha_cap
-                if p > 0.0:  # shrinking f: no pull needs alpha <= 1/p
-                    if a * p > 1.0:
-                        a = 1.0 / p
-                else:  # amplifying f by (1 + alpha|p|): ratio test on each axis
-                    q = -p
-                    if f0 != 0.0 and (1.0 + a * q) * abs(f0) > m0:
-                        a = (m0 / abs(f0) - 1.0) / q
-                    if f1 != 0.0 and (1.0 + a * q) * abs(f1) > m1:
-                        a = (m1 / abs(f1) - 1.0) / q
-                    if f2 != 0.0 and (1.0 + a * q) * abs(f2) > m2:
-                        a = (m2 / abs(f2) - 1.0) / q
-                    if a < 0.0:
-                        a = 0.0
-                s = 1.0 - a * p
-                if s < 0.0:
-                    s = 0.0
-                c0, c1, c2 = s * f0, s * f1, s * f2
-                diss = ts * a * vfv
-                e += diss
-            o0, o1, o2 = v0 - p * f0, v1 - p * f1, v2 - p * f2
-        if e < 0.0:
-            oo = o0 * o0 + o1 * o1 + o2 * o2
-            if oo > DIRECTION_EPS * vv and oo > VV_REST:
-                ao = -e / (ts * oo)
-                if ao > self.alpha_cap:
-                    ao = self.alpha_cap
-                # ratio test on the total command c - ao*o: the side o_i moves towards binds
-                if o0 > 0.0:
-                    if ao * o0 > m0 + c0:
-                        ao = (m0 + c0) / o0
-                elif o0 < 0.0 and -ao * o0 > m0 - c0:
-                    ao = (m0 - c0) / -o0
-                if o1 > 0.0:
-                    if ao * o1 > m1 + c1:
-                        ao = (m1 + c1) / o1
-                elif o1 < 0.0 and -ao * o1 > m1 - c1:
-                    ao = (m1 - c1) / -o1
-                if o2 > 0.0:
-                    if ao * o2 > m2 + c2:
-                        ao = (m2 + c2) / o2
-                elif o2 < 0.0 and -ao * o2 > m2 - c2:
-                    ao = (m2 - c2) / -o2
-                if ao < 0.0:
-                    ao = 0.0
-                c0 -= ao * o0
-                c1 -= ao * o1
-                c2 -= ao * o2
-                diss += ts * ao * oo
-            else:
-                ao = 0.0
-        else:
-            ao = 0.0
-        # clamp: changes nothing but rounding error
-        c0 = m0 if c0 > m0 else (-m0 if c0 < -m0 else c0)
-        c1 = m1 if c1 > m1 else (-m1 if c1 < -m1 else c1)
-        c2 = m2 if c2 > m2 else (-m2 if c2 < -m2 else c2)
-        return c0, c1, c2, diss, a, ao
+    def _kernel_cap(self) -> float:
+        return float(self.alpha_cap)
 
     def _amax_high_n(self, ff, fv, p, f, m):
         return min(self.alpha_cap, self._ratio_high_n(p, f, m))
@@ -471,6 +327,7 @@ class PrioritizedBoxSampled(PrioritizedBox):
     """
 
     name = "prioritized-box-sampled"
+    kernel = "prioritized-box-sampled"
     summary = "ours: prioritized-box with each damping also capped at 2 m / Ts"
 
     def __init__(self, mass: float = 2e-3, ts: float = 2e-4, observer: str = "displacement"):

@@ -58,25 +58,6 @@ from typing import Any
 
 import numpy as np
 
-from haptic_gym.passivity import active_set as _active_set_mod
-from haptic_gym.passivity import base as _base
-from haptic_gym.passivity import qp as _qp_mod
-from haptic_gym.passivity.active_set import PrioritizedActiveSet
-from haptic_gym.passivity.base import PassivityController
-from haptic_gym.passivity.controllers import (
-    TDPA,
-    NoController,
-    NormLimitedTDPA,
-    Prioritized,
-    PrioritizedBox,
-    PrioritizedBoxSampled,
-    ReferenceDirection,
-    SampleTimeTDPA,
-)
-from haptic_gym.passivity.observer import EnergyObserver
-from haptic_gym.passivity.qp import QPController
-from haptic_gym.passivity.result import Dissipation
-
 try:
     import numba
 except ImportError:  # optional dependency: the kernels run as plain Python
@@ -90,27 +71,39 @@ def _njit(fn: Callable[..., Any]) -> Callable[..., Any]:
     return numba.njit(cache=True)(fn) if numba is not None else fn
 
 
-# Copies of base.py's thresholds: numba freezes globals into the on-disk cache, which is only
-# invalidated when this file changes, so a change in base.py must show up here as an error.
-_VV_REST = 1e-30
-_DIRECTION_EPS = 1e-12
-_FREE_PULL_EPS = 1e-30  # active_set.FREE_PULL_EPS
-_FORCE_CEILING = 1e200
-_PULL_ROUNDING = 1e-15  # qp.PULL_ROUNDING
-if (
-    _FORCE_CEILING != _base.FORCE_CEILING
-    or _VV_REST != _base.VV_REST
-    or _DIRECTION_EPS != _base.DIRECTION_EPS
-    or _FREE_PULL_EPS != _active_set_mod.FREE_PULL_EPS
-    or _PULL_ROUNDING != _qp_mod.PULL_ROUNDING
-):
-    raise RuntimeError(
-        "haptic_gym.passivity.kernels: its copies of FORCE_CEILING/VV_REST/DIRECTION_EPS/"
-        f"FREE_PULL_EPS/PULL_ROUNDING ({_FORCE_CEILING}, {_VV_REST}, {_DIRECTION_EPS}, "
-        f"{_FREE_PULL_EPS}, {_PULL_ROUNDING}) differ from base.py's, active_set.py's and "
-        f"qp.py's ({_base.FORCE_CEILING}, {_base.VV_REST}, {_base.DIRECTION_EPS}, "
-        f"{_active_set_mod.FREE_PULL_EPS}, {_qp_mod.PULL_ROUNDING}); update kernels.py"
-    )
+# The library's numerical thresholds live here, in the file numba compiles (its on-disk cache
+# is keyed on this file alone); base.py, active_set.py and qp.py import them from here.
+
+#: Velocities whose squared component along a stage's direction is below this share of ``vᵀv``
+#: (|v_dir| < 1e-6 |v|) are treated as zero: such a direction is known mostly to rounding error,
+#: and a box-limited damping along it could dissipate at most ``Ts·Σf_max·1e-6·|v|`` anyway.
+DIRECTION_EPS = 1e-12
+#: A velocity with ``vᵀv`` below this (|v| < 1e-15 m/s or rad/s) is at rest: no damping can
+#: dissipate through it, and dividing by it would overflow. Likewise a reference with ``fᵀf``
+#: below it (|f| < 1e-15 N or N·m) has no direction and counts as ``f_ref = 0``.
+VV_REST = 1e-30
+#: The largest damping command (N or N·m) the unbounded PCs (``tdpa``, ``reference-direction``)
+#: ask for: their damping would pay any demand in one tick, which for a huge demand on a
+#: near-rest velocity is a force beyond float64 (inf, then NaN in ``inf·0``). No device renders
+#: 1e200 N; the cap keeps the arithmetic finite for any finite energy and changes nothing else.
+FORCE_CEILING = 1e200
+#: ``prioritized-active-set``: a pull direction whose free part has ``g_Fᵀg_F`` below this
+#: share of ``gᵀg`` (|g_F| < 1e-15 |g|) no longer constrains the free axes: a move along them
+#: changes ``g·c`` by rounding only.
+FREE_PULL_EPS = 1e-30
+#: ``qp``: an axis whose whole room changes ``g·c`` by less than this share of ``|g|·|m|`` is
+#: not moved to close a pull deficit (``qp.max_dissipation_no_pull``): ``g·c`` is known to about
+#: 1e-16 of that scale, so such a move buys rounding only.
+PULL_ROUNDING = 1e-15
+#: Largest magnitude accepted for an entry of ``f_ref``, ``v`` and ``f_max`` by a PC's ``step``.
+MAX_MAGNITUDE = 1e100
+
+_VV_REST = VV_REST
+_DIRECTION_EPS = DIRECTION_EPS
+_FREE_PULL_EPS = FREE_PULL_EPS
+_FORCE_CEILING = FORCE_CEILING
+_PULL_ROUNDING = PULL_ROUNDING
+_MAX_SQ = MAX_MAGNITUDE * MAX_MAGNITUDE
 _INF = math.inf
 _FLOAT_MAX = 1.7976931348623157e308  # sys.float_info.max, as controllers._FLOAT_MAX
 
@@ -127,29 +120,19 @@ PC_IDS: dict[str, int] = {
     "qp": 8,
     "prioritized-active-set": 9,
 }
-_CLASSES: dict[type, int] = {
-    NoController: 0,
-    TDPA: 1,
-    SampleTimeTDPA: 2,
-    NormLimitedTDPA: 3,
-    ReferenceDirection: 4,
-    Prioritized: 5,
-    PrioritizedBox: 6,
-    PrioritizedBoxSampled: 7,
-    QPController: 8,
-    PrioritizedActiveSet: 9,
-}
 #: Kernel ids that read the geometry slots of ``params`` (the others ignore them).
-GEOMETRY_IDS = (8, 9)
+GEOMETRY_IDS = (PC_IDS["qp"], PC_IDS["prioritized-active-set"])
 
 # ``params`` layout (see the module docstring)
 P_TS, P_POWER, P_CAP, P_DX_FROM_V = 0, 1, 2, 3
 P_PULL = 4  # 1.0: the pull direction below is set; 0.0: g = f_ref
 P_G = 5  # 3: pull direction g (port coordinates)
 P_MINV = 8  # 6: M⁻¹'s upper triangle [00, 01, 02, 11, 12, 22] (1/kg·m² or 1/kg)
-PARAMS_SIZE = 14
-#: Number of geometry slots (``params[P_PULL:]``), a row of :func:`pc_run_geometry`'s ``geom``.
-GEOMETRY_SIZE = PARAMS_SIZE - P_PULL
+P_DRAIN = 14  # Ts/H of a PC with a horizon H (PassivityController.demand_energy); 0.0: none
+PARAMS_SIZE = 15
+#: Number of geometry slots (``params[P_PULL:P_DRAIN]``), a row of :func:`pc_run_geometry`'s
+#: ``geom``.
+GEOMETRY_SIZE = P_DRAIN - P_PULL
 STATE_SIZE = 4
 OUT_SIZE = 7
 #: Status codes of :func:`pc_step` and :func:`pc_dissipate`.
@@ -856,8 +839,9 @@ def _dissipate_core(pc_id, ts, cap, geo, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
 
 @_njit
 def _step_core(
-    pc_id, ts, power, dx_from_v, cap, geo, state, f0, f1, f2, v0, v1, v2, m0, m1, m2, dx, held, old
-):
+    pc_id, ts, power, dx_from_v, cap, drain, geo, state, f0, f1, f2, v0, v1, v2, m0, m1, m2, dx,
+    held, old,
+):  # fmt: skip
     """One tick on scalars; returns ``(status, new state (4), new out (7))``."""
     s0 = state[0]
     d0, d1, d2 = dx
@@ -867,9 +851,9 @@ def _step_core(
         return BAD_INPUT, state, old
     e = s0 - w
     ea = e
-    if pc_id == 9 and cap > 0.0:  # the horizon's demand (PassivityController.demand_energy)
+    if drain > 0.0:  # the horizon's demand (PassivityController.demand_energy)
         out = ts * (f0 * v0 + f1 * v1 + f2 * v2)
-        ea = (e * cap if e > 0.0 else e) - (out if out > 0.0 else 0.0)
+        ea = (e * drain if e > 0.0 else e) - (out if out > 0.0 else 0.0)
     if ea < 0.0:
         c0, c1, c2, diss, a, ao = _k3(pc_id, ts, cap, geo, f0, f1, f2, v0, v1, v2, ea, m0, m1, m2)
         e_after = e + diss if power else e
@@ -991,6 +975,7 @@ def pc_step(pc_id, params, state, f_ref, v, f_max, dx, f_held, out):
         params[1] != 0.0,
         params[3] != 0.0,
         params[2],
+        params[14],
         (
             params[4],
             params[5],
@@ -1029,6 +1014,33 @@ def pc_step(pc_id, params, state, f_ref, v, f_max, dx, f_held, out):
     out[5] = o[5]
     out[6] = o[6]
     return status
+
+
+@_njit
+def _checked(f_ref, v, f_max, dx, f_held):
+    """Shapes of three, and every ``|f_ref|, |v|, |f_max|`` entry within MAX_MAGNITUDE."""
+    if (
+        f_ref.shape[0] != 3
+        or v.shape[0] != 3
+        or f_max.shape[0] != 3
+        or dx.shape[0] != 3
+        or f_held.shape[0] != 3
+    ):
+        return False
+    q = 0.0
+    for i in range(3):
+        q += f_ref[i] * f_ref[i] + v[i] * v[i] + f_max[i] * f_max[i]
+    return q <= _MAX_SQ
+
+
+@_njit
+def pc_step_checked(pc_id, params, state, f_ref, v, f_max, dx, f_held, out):
+    """:func:`pc_step` for a caller that has not checked its arrays (a PC's Python ``step``):
+    lengths other than 3, or an ``f_ref``, ``v`` or ``f_max`` entry beyond
+    :data:`MAX_MAGNITUDE`, give :data:`BAD_INPUT` with nothing changed."""
+    if not _checked(f_ref, v, f_max, dx, f_held):
+        return BAD_INPUT
+    return pc_step(pc_id, params, state, f_ref, v, f_max, dx, f_held, out)
 
 
 @_njit
@@ -1072,6 +1084,7 @@ def _replay(pc_id, params, state, f_ref, v, f_max, geom, outs):
             power,
             True,
             cap,
+            params[14],
             geo,
             st,
             f_ref[k, 0],
@@ -1134,6 +1147,15 @@ def pc_run_geometry(pc_id, params, state, f_ref, v, f_max, geom, outs):
 
 
 # ====================================================================== Python side
+# The functions below read a PC through its public kernel hooks (``kernel``, ``_kernel_cap``,
+# ``_kernel_minv``, ``_kstate``), so that this file imports nothing of the package.
+
+
+def kernel_id(pc: object) -> int | None:
+    """The kernel id of a PC whose class declares a compiled form (its own ``kernel``
+    attribute, not one inherited: a subclass may override the arithmetic), else ``None``."""
+    name = type(pc).__dict__.get("kernel")
+    return None if name is None else PC_IDS.get(name)
 
 
 def kernel_spec(pc: object, dx_from_v: bool = False) -> tuple[int, np.ndarray, np.ndarray] | None:
@@ -1146,32 +1168,22 @@ def kernel_spec(pc: object, dx_from_v: bool = False) -> tuple[int, np.ndarray, n
 
     Returns:
         ``(pc_id, params, state)`` (float64 arrays of :data:`PARAMS_SIZE` and
-        :data:`STATE_SIZE`, fresh copies) when ``pc`` is exactly one of the ten built-in
-        classes; ``params`` holds the geometry the PC was last given (:func:`geometry_into`).
-        ``None`` for anything else (a plug-in, a subclass of a built-in that may override its
-        arithmetic, a PC whose observer was replaced, a geometry PC holding a pull direction or
-        an inertia that is not 3-D, another PC given a horizon's drain), which must run through
-        the Python tick.
+        :data:`STATE_SIZE`, fresh copies) when ``pc``'s class declares a kernel (the ten
+        built-in classes); ``params`` holds the geometry the PC was last given
+        (:func:`geometry_into`). ``None`` for anything else (a plug-in, a subclass of a
+        built-in that may override its arithmetic, a PC whose observer was replaced, a geometry
+        PC holding a pull direction or an inertia that is not 3-D), which runs through the
+        Python-driven tick.
     """
-    pc_id = _CLASSES.get(type(pc))
+    pc_id = kernel_id(pc)
     if pc_id is None:
-        return None  # a plug-in or a subclass: Python tick
-    assert isinstance(pc, PassivityController)
-    obs = pc.observer
-    if type(obs) is not EnergyObserver or obs.ts != pc.ts:
         return None
-    if pc._drain and pc_id != 9:
-        return None  # a horizon's drain on another PC: only prioritized-active-set's kernel has one
-    if pc_id == 2:
-        cap = float(pc.alpha_max)  # type: ignore[attr-defined]
-    elif pc_id in (6, 7):
-        cap = float(pc.alpha_cap)  # type: ignore[attr-defined]
-    elif pc_id == 9:
-        cap = float(pc._drain)  # the horizon's Ts/H (0.0: none)
-    else:
-        cap = _INF
+    obs = pc.observer  # type: ignore[attr-defined]
+    if getattr(obs, "_store", None) is not pc._kstate or obs.ts != pc.ts:  # type: ignore[attr-defined]
+        return None
     params = np.zeros(PARAMS_SIZE)
-    params[:4] = (pc.ts, 1.0 if obs.power else 0.0, cap, 1.0 if dx_from_v else 0.0)
+    params[:4] = (pc.ts, 1.0 if obs.power else 0.0, pc._kernel_cap(), 1.0 if dx_from_v else 0.0)  # type: ignore[attr-defined]
+    params[P_DRAIN] = pc._drain  # type: ignore[attr-defined]
     if not geometry_into(pc, params):
         return None
     state = np.zeros(STATE_SIZE)
@@ -1179,7 +1191,7 @@ def kernel_spec(pc: object, dx_from_v: bool = False) -> tuple[int, np.ndarray, n
     return pc_id, params, state
 
 
-def read_state(pc: PassivityController, state: np.ndarray) -> None:
+def read_state(pc: Any, state: np.ndarray) -> None:
     """Copy the Python PC's observer energy and held command into a kernel ``state`` (in place):
     what :func:`kernel_spec` starts from, and what a caller keeping its spec refreshes per run.
 
@@ -1187,34 +1199,26 @@ def read_state(pc: PassivityController, state: np.ndarray) -> None:
         pc: The PC the state belongs to.
         state: float64[:data:`STATE_SIZE`] ``[energy, f_held (3)]``.
     """
-    state[0] = pc.observer.energy
-    if pc._held is None:
-        state[1] = pc._h0
-        state[2] = pc._h1
-        state[3] = pc._h2
-    else:  # the last tick had another dimension: nothing held in 3-D
-        state[1] = state[2] = state[3] = 0.0
+    state[:] = pc._kstate
+    if pc._held is not None:  # the last tick had another dimension: nothing held in 3-D
+        state[1:4] = 0.0
 
 
-def geometry_into(pc: PassivityController, params: np.ndarray) -> bool:
+def geometry_into(pc: Any, params: np.ndarray) -> bool:
     """Write the geometry ``pc`` holds into the geometry slots of its kernel's ``params``.
 
-    For ``qp`` the pull direction (``params[P_PULL] = 1`` and ``g``, or 0: ``g = f_ref``); for
-    ``prioritized-active-set`` that and ``M⁻¹`` as the PC derived it from its inertia (or from
-    its ``mass`` fallback), the six floats its ``_k3`` reads, so the kernel does the same
-    arithmetic. Other PCs read no geometry: their slots stay as they are.
+    The pull direction (``params[P_PULL] = 1`` and ``g``, or 0: ``g = f_ref``) and, for a PC
+    whose ``_kernel_minv()`` gives one (``prioritized-active-set``), ``M⁻¹``'s upper triangle as
+    the PC derived it from its inertia: the six floats its arithmetic reads. PCs that read no
+    geometry ignore the slots.
 
     Args:
-        pc: A built-in PC (the one :func:`kernel_spec` maps).
+        pc: A PC with a kernel.
         params: float64[:data:`PARAMS_SIZE`], written in place.
 
     Returns:
-        False when the PC holds a pull direction or an inertia that is not 3-D (its Python
-        ``_k3`` would refuse it, naming the dimensions; the kernel has no such check).
+        False when the PC holds a pull direction or an inertia that is not 3-D.
     """
-    pc_id = _CLASSES.get(type(pc))
-    if pc_id not in GEOMETRY_IDS:
-        return True
     g = pc._pull
     if g is None:
         params[P_PULL] = 0.0
@@ -1224,22 +1228,16 @@ def geometry_into(pc: PassivityController, params: np.ndarray) -> bool:
         params[P_G : P_G + 3] = g
     else:
         return False
-    if pc_id == 9:
-        if not pc._w3:  # type: ignore[attr-defined]
+    if hasattr(pc, "_kernel_minv"):
+        w = pc._kernel_minv()
+        if w is None:
             return False
-        params[P_MINV : P_MINV + 6] = (
-            pc._w00,  # type: ignore[attr-defined]
-            pc._w01,  # type: ignore[attr-defined]
-            pc._w02,  # type: ignore[attr-defined]
-            pc._w11,  # type: ignore[attr-defined]
-            pc._w12,  # type: ignore[attr-defined]
-            pc._w22,  # type: ignore[attr-defined]
-        )
+        params[P_MINV : P_MINV + 6] = w
     return True
 
 
 def write_back(
-    pc: PassivityController,
+    pc: Any,
     state: np.ndarray,
     out: np.ndarray | None = None,
     params: np.ndarray | None = None,
@@ -1249,39 +1247,28 @@ def write_back(
     Args:
         pc: The PC :func:`kernel_spec` was taken from.
         state: The kernel's state ``[energy, f_held (3)]`` after the run.
-        out: The last tick's ``out``; when given, the PC's reused :class:`Dissipation` (what
-            its ``step`` last returned) is set from it too.
+        out: The last tick's ``out``; when given, the PC's reused ``Dissipation`` (what its
+            ``step`` last returned) is set from it too.
         params: The kernel's ``params`` after the run; when given and the PC reads geometry
             (``qp``, ``prioritized-active-set``), its pull direction is set from the geometry
-            slots (what a compiled tick handed the last tick), as the Python tick leaves it.
+            slots (what a compiled tick handed the last tick).
 
     Raises:
         ValueError: if ``state`` (or ``out``, ``params``) is too short.
     """
-    # called once per compiled run (the operator rate): plain lists, no numpy reductions
     st = np.asarray(state, dtype=np.float64)
     if st.shape != (STATE_SIZE,):
         raise ValueError(f"state must have shape ({STATE_SIZE},), got {st.shape}")
-    if params is not None and _CLASSES.get(type(pc)) in GEOMETRY_IDS:
+    if params is not None and kernel_id(pc) in GEOMETRY_IDS:
         p = np.asarray(params, dtype=np.float64)
         if p.shape != (PARAMS_SIZE,):
             raise ValueError(f"params must have shape ({PARAMS_SIZE},), got {p.shape}")
         pc.set_geometry(p[P_G : P_G + 3].copy() if p[P_PULL] != 0.0 else None)
-    e, h0, h1, h2 = st.tolist()
-    pc.observer.energy = e
-    pc._h0, pc._h1, pc._h2 = h0, h1, h2
+    pc._kstate[:] = st
     pc._held = None
     if out is None:
         return
     o = np.asarray(out, dtype=np.float64)
     if o.ndim != 1 or o.shape[0] < OUT_SIZE:
         raise ValueError(f"out must be a 1-D array of length >= {OUT_SIZE}, got {o.shape}")
-    if pc._res.f_cmd.shape != (3,):
-        pc._res = Dissipation(np.zeros(3))
-        pc._out = memoryview(pc._res.f_cmd)
-    res = pc._res
-    c0, c1, c2, res.energy, res.dissipated, res.alpha, res.alpha_o = o[:OUT_SIZE].tolist()
-    f = pc._out
-    f[0] = c0
-    f[1] = c1
-    f[2] = c2
+    pc._take_out(o)

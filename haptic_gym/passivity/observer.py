@@ -35,14 +35,18 @@ class EnergyObserver:
     Args:
         ts: Sample time of the loop (s), > 0.
         form: ``"displacement"`` (default) or ``"power"``.
+        store: A float64 array whose entry 0 holds the energy (a PC's kernel state, so that
+            its compiled step and this object read one number); a new one when ``None``.
 
     Attributes:
         energy: Energy the port has absorbed so far as booked by this observer (J).
     """
 
-    __slots__ = ("energy", "form", "power", "ts")
+    __slots__ = ("_store", "form", "power", "ts")
 
-    def __init__(self, ts: float = 2e-4, form: str = "displacement") -> None:
+    def __init__(
+        self, ts: float = 2e-4, form: str = "displacement", store: np.ndarray | None = None
+    ) -> None:
         if not (isinstance(ts, (int, float)) and math.isfinite(ts) and ts > 0):
             raise ValueError(f"ts must be a finite sample time > 0 s, got {ts!r}")
         if form not in FORMS:
@@ -50,7 +54,17 @@ class EnergyObserver:
         self.ts = float(ts)
         self.form = form
         self.power = form == "power"
-        self.energy = 0.0
+        self._store = np.zeros(1) if store is None else store
+        self._store[0] = 0.0
+
+    @property
+    def energy(self) -> float:
+        """Energy the port has absorbed so far as booked by this observer (J)."""
+        return float(self._store[0])
+
+    @energy.setter
+    def energy(self, value: float) -> None:
+        self._store[0] = value
 
     def reset(self, energy: float = 0.0) -> None:
         """Start a new episode with ``energy`` J booked (default 0 J)."""

@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from haptic_gym.passivity.base import VV_REST, PassivityController
+from haptic_gym.passivity.kernels import PULL_ROUNDING
 
 
 def _dot(x: list[float], y: list[float]) -> float:
@@ -20,12 +21,6 @@ def _dot(x: list[float], y: list[float]) -> float:
     for i in range(1, len(x)):
         s += x[i] * y[i]
     return s
-
-
-#: An axis whose whole room changes ``g·c`` by less than this share of ``|g|·|m|`` is not moved to
-#: close a pull deficit (:func:`max_dissipation_no_pull`): ``g·c`` is known to about 1e-16 of
-#: that scale, so such a move buys rounding only.
-PULL_ROUNDING = 1e-15
 
 
 def max_dissipation_no_pull(
@@ -158,6 +153,7 @@ class QPController(PassivityController):
     """
 
     name = "qp"
+    kernel = "qp"
     summary = (
         "Ott et al. 2011 spirit: closest command to f_ref in the box, no pull, that dissipates"
     )

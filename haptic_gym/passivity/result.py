@@ -68,3 +68,30 @@ class Dissipation:
             f"energy={self.energy:.6g} J, dissipated={self.dissipated:.6g} J, "
             f"alpha={self.alpha:.6g}, alpha_o={self.alpha_o:.6g})"
         )
+
+
+def _out_slot(i: int, doc: str) -> property:
+    def get(self: OutView) -> float:
+        return float(self.out[i])
+
+    def set_(self: OutView, value: float) -> None:
+        self.out[i] = value
+
+    return property(get, set_, doc=doc)
+
+
+class OutView(Dissipation):
+    """A :class:`Dissipation` read from a compiled step's ``out`` array
+    ``[f_cmd (3), energy, dissipated, alpha, alpha_o]`` (what a PC's ``step`` returns, reused
+    and overwritten by its next call: nothing is copied per tick)."""
+
+    __slots__ = ("out",)
+
+    def __init__(self, out: np.ndarray) -> None:
+        self.out = out
+        self.f_cmd = out[:3]
+
+    energy = _out_slot(3, "Observer energy before this tick's dissipation (J).")
+    dissipated = _out_slot(4, "Energy this tick's command dissipates (J).")
+    alpha = _out_slot(5, "High-priority (or only) damping (port units).")
+    alpha_o = _out_slot(6, "Low-priority damping (port units).")
