@@ -89,7 +89,7 @@ def _convergence(sensing: str) -> Callable[[bool], str | None]:
             )
         if not path.exists():
             return None
-        from haptic_gym.convergence import convergence_markdown
+        from haptic_gym.studies.convergence import convergence_markdown
 
         # a study of further controllers (e.g. --controllers qp,... --out DIR-more) joins it; a
         # later study of a (cell, controller) already there replaces its row (a rerun after a

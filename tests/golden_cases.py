@@ -77,8 +77,8 @@ def trajectory(controller, observer, port, sensing, ticks) -> dict[str, list]:
 
 
 def suite_metrics(controller, scenario, device) -> dict[str, float]:
-    from haptic_gym.convergence import TOLERANCES
     from haptic_gym.scenarios import run_episode
+    from haptic_gym.studies.convergence import TOLERANCES
 
     m = run_episode(controller, scenario, seed=0, device=device, duration=SUITE_SECONDS)
     return {k: float(m[k]) for k in TOLERANCES}

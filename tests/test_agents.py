@@ -282,16 +282,16 @@ def test_card_scores_against_the_target_reproduce(name: str) -> None:
     which (controller, cell) pairs move between glibc's two libm paths (``libm_chaotic``,
     ``haptic-gym leaderboard crosscheck``). Where the target's pair is deterministic across
     them, each metric's seed mean must be within the golden tolerances
-    (:data:`haptic_gym.convergence.TOLERANCES`). Where it is chaotic (a last bit grows into
+    (:data:`haptic_gym.studies.convergence.TOLERANCES`). Where it is chaotic (a last bit grows into
     another trajectory: ``stressor-prioritized`` against ``prioritized``, 5.4 % apart on
     ``violation_impulse`` between the two paths), the seed mean may instead lie within the
     seeds' noise: ``2·sqrt(2)·se``, ``se`` the standard error of today's three seeds, the
     card's mean taken to have the same spread (the study's rule,
-    :func:`haptic_gym.convergence.within_noise`)."""
-    from haptic_gym.convergence import TOLERANCES, within_noise
+    :func:`haptic_gym.studies.convergence.within_noise`)."""
     from haptic_gym.leaderboard.suite import load_suite
     from haptic_gym.operators.training import mean_scores
     from haptic_gym.scenarios import run_episode
+    from haptic_gym.studies.convergence import TOLERANCES, within_noise
 
     card = load_agent(name).card
     assert "seeds 0, 1, 2" in card["scores_protocol"]

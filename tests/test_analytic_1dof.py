@@ -1,7 +1,7 @@
 """Analytic golden tests of the simulator on the 1-DoF slider (issue 12).
 
-The measured boundaries (:mod:`haptic_gym.analytic`: MuJoCo RK4, one 0.2 ms step per tick, the
-slider's tick, ideal sensing, no PC) against the closed forms:
+The measured boundaries (:mod:`haptic_gym.studies.analytic`: MuJoCo RK4, one 0.2 ms step per
+tick, the slider's tick, ideal sensing, no PC) against the closed forms:
 
 * passivity, Colgate & Schenkel: ``b > K·T/2 + |B|``; measured as the zero of the display's net
   damping under the standard excitation (a 2 Hz swing of the pressed slider);
@@ -25,9 +25,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.linalg import expm
 
-from haptic_gym import analytic as A
 from haptic_gym.device.slider import SLIDER_DAMPING, SLIDER_MASS
 from haptic_gym.loop import TS
+from haptic_gym.studies import analytic as A
 from haptic_gym.world.hand import HandImpedance
 
 #: Expected values come from simulated episodes: .ci/run repeats these on the other libm path.
@@ -63,7 +63,8 @@ def test_passivity_boundary_matches_colgate(wall_damping: float) -> None:
 
 def test_passive_wall_damping_measured_at_low_frequency() -> None:
     """B > 0: the 2 Hz excitation sees the low-frequency boundary b = K·T/2 - B, not Colgate's
-    |B|, which comes from the Nyquist frequency (module docstring of haptic_gym.analytic)."""
+    |B|, which comes from the Nyquist frequency (module docstring of
+    haptic_gym.studies.analytic)."""
     wall_damping = 0.5
     k_low = 2.0 * (B_DEV + wall_damping) / TS
     k = _zero(

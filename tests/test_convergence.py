@@ -7,7 +7,8 @@ import math
 
 import pytest
 
-from haptic_gym.convergence import (
+from haptic_gym.loop import DEFAULT_INTEGRATOR, DEFAULT_SUBSTEPS
+from haptic_gym.studies.convergence import (
     LEGACY,
     REFERENCE,
     TOLERANCES,
@@ -19,7 +20,6 @@ from haptic_gym.convergence import (
     verdict,
     within_noise,
 )
-from haptic_gym.loop import DEFAULT_INTEGRATOR, DEFAULT_SUBSTEPS
 
 DEFAULT = PhysicsSetting("default", DEFAULT_INTEGRATOR, DEFAULT_SUBSTEPS)
 

@@ -28,7 +28,7 @@ from hypothesis import strategies as st
 
 import haptic_gym  # noqa: F401  (registers HapticWall-v0)
 from haptic_gym.cli import main
-from haptic_gym.leaderboard.episode import run_one
+from haptic_gym.harness.episode import run_one
 from haptic_gym.passivity import BUILTIN, PassivityController, make_controller
 from haptic_gym.passivity.base import MAX_MAGNITUDE
 from haptic_gym.passivity.registry import controller_factory

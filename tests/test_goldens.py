@@ -33,7 +33,7 @@ def test_short_trajectories_match_the_goldens(case) -> None:
 
 @pytest.mark.parametrize("case", gc.SUITE_CASES, ids=["/".join(c) for c in gc.SUITE_CASES])
 def test_suite_metrics_match_the_goldens(case) -> None:
-    from haptic_gym.convergence import TOLERANCES
+    from haptic_gym.studies.convergence import TOLERANCES
 
     golden = _load(gc.SUITE)["/".join(case)]
     fresh = gc.suite_metrics(*case)

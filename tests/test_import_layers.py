@@ -20,7 +20,7 @@ PACKAGE = "haptic_gym"
 ROOT = Path(__file__).resolve().parents[1] / PACKAGE
 
 #: The layers, lowest first: ``(name, modules)``. A module belongs to the entry that names it or
-#: its closest enclosing package (``haptic_gym.leaderboard.cli`` is in ``cli``, the rest of
+#: its closest enclosing package (``haptic_gym.cli.leaderboard`` is in ``cli``, the rest of
 #: ``haptic_gym.leaderboard`` in ``leaderboard``). The root package ``haptic_gym`` (which
 #: registers the env) is matched by its exact name only.
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
@@ -43,9 +43,9 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
         "leaderboard",
         (
             "haptic_gym.leaderboard",
-            "haptic_gym.convergence",
-            "haptic_gym.analytic",
-            "haptic_gym.zwidth",
+            "haptic_gym.studies.convergence",
+            "haptic_gym.studies.analytic",
+            "haptic_gym.studies.zwidth",
         ),
     ),
     (
@@ -55,9 +55,9 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
             "haptic_gym.__main__",
             "haptic_gym.bench",
             "haptic_gym.tables",
-            "haptic_gym.operators.cli",
-            "haptic_gym.leaderboard.cli",
-            "haptic_gym.zwidth.cli",
+            "haptic_gym.cli.operators",
+            "haptic_gym.cli.leaderboard",
+            "haptic_gym.cli.zwidth",
         ),
     ),
 )

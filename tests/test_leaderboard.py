@@ -21,10 +21,10 @@ import numpy as np
 import pytest
 from scipy import stats
 
+from haptic_gym.harness.store import RESULTS_FILE, ResultsStore, record_key
 from haptic_gym.leaderboard.report import markdown_table, scores_json, write_reports
 from haptic_gym.leaderboard.runner import run_leaderboard
 from haptic_gym.leaderboard.scoring import Stat, bootstrap_ci
-from haptic_gym.leaderboard.store import RESULTS_FILE, ResultsStore, record_key
 from haptic_gym.leaderboard.suite import SuiteError, load_suite, validate_suite
 from haptic_gym.leaderboard.testing import fake_episode
 
@@ -451,11 +451,11 @@ def test_report_only_modules_stay_out_of_the_episode_path():
     import subprocess
     import sys
 
-    from haptic_gym.leaderboard.versions import REPORT_ONLY
+    from haptic_gym.harness.versions import REPORT_ONLY
 
     code = (
         "import sys\n"
-        "from haptic_gym.leaderboard.episode import run_one\n"
+        "from haptic_gym.harness.episode import run_one\n"
         "from haptic_gym.scenarios import run_episode\n"
         "run_episode('none', 'approach-hold', seed=0, duration=0.04)\n"
         "print('\\n'.join(sorted(m for m in sys.modules if m.startswith('haptic_gym'))))\n"

@@ -24,9 +24,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from haptic_gym.harness.store import RESULTS_FILE, ResultsStore, _crc
 from haptic_gym.leaderboard.report import problems_markdown, write_reports
 from haptic_gym.leaderboard.runner import run_leaderboard
-from haptic_gym.leaderboard.store import RESULTS_FILE, ResultsStore, _crc
 from haptic_gym.leaderboard.suite import DEFAULT_SUITE, SuiteError, load_suite, validate_suite
 from haptic_gym.leaderboard.testing import fake_episode
 from haptic_gym.leaderboard.verify import agrees, verify_results

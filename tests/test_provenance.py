@@ -246,7 +246,7 @@ FAKE = "haptic_gym.leaderboard.testing:fake_episode"
 
 def test_records_reports_and_run_json_carry_the_machine(capsys):
     from haptic_gym.cli import main
-    from haptic_gym.leaderboard.episode import run_one
+    from haptic_gym.harness.episode import run_one
 
     ep = {"suite": "suite-test", "controller": "tdpa", "scenario": "approach-hold",
           "device": "equal", "seed": 0, "duration": 0.2}  # fmt: skip
@@ -260,10 +260,10 @@ def test_a_record_of_another_machine_is_reused_and_verify_names_the_difference(
 ):
     """The machine is information: it keys nothing (MATCHED_VERSIONS, the store key, the source
     digest), so a record made on another libm path is reused; ``verify`` says where it ran."""
+    from haptic_gym.harness.versions import MATCHED_VERSIONS
     from haptic_gym.leaderboard import run_leaderboard
     from haptic_gym.leaderboard.report import write_reports
     from haptic_gym.leaderboard.verify import verify_results
-    from haptic_gym.leaderboard.versions import MATCHED_VERSIONS
 
     assert not {"machine", *provenance.MACHINE_FIELDS} & set(MATCHED_VERSIONS)
     suite = tmp_path / "suite-test.json"

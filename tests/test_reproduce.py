@@ -18,9 +18,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from haptic_gym.harness.store import RESULTS_FILE, _crc
 from haptic_gym.leaderboard.crosscheck import compare_runs, write_suite_block
 from haptic_gym.leaderboard.runner import run_leaderboard
-from haptic_gym.leaderboard.store import RESULTS_FILE, _crc
 from haptic_gym.leaderboard.suite import load_suite, suite_path
 from haptic_gym.leaderboard.verify import means_agree, verify_against
 

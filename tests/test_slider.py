@@ -146,7 +146,7 @@ def test_slider_env_accepts_the_signed_wall_and_sensing_options() -> None:
 def test_the_leaderboard_episode_function_for_the_slider() -> None:
     """``--episode-fn haptic_gym.scenarios:run_slider_episode`` runs the leaderboard's episode
     on the slider: the leaderboard accepts it, and it is the slider's episode, not the Delta's."""
-    from haptic_gym.leaderboard.episode import resolve_episode_fn
+    from haptic_gym.harness.episode import resolve_episode_fn
     from haptic_gym.scenarios import run_episode, run_slider_episode
 
     fn = resolve_episode_fn("haptic_gym.scenarios:run_slider_episode")

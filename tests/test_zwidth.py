@@ -14,9 +14,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from haptic_gym.cli import main
-from haptic_gym.leaderboard.store import RESULTS_FILE, ResultsStore, record_key
-from haptic_gym.zwidth import criterion
-from haptic_gym.zwidth.grid import (
+from haptic_gym.harness.store import RESULTS_FILE, ResultsStore, record_key
+from haptic_gym.studies.zwidth import criterion
+from haptic_gym.studies.zwidth.grid import (
     Point,
     axes,
     check_rate,
@@ -24,15 +24,15 @@ from haptic_gym.zwidth.grid import (
     parse_range,
     stable_area,
 )
-from haptic_gym.zwidth.sweep import ZwidthResult, run_zwidth
-from haptic_gym.zwidth.testing import fake_boundary
+from haptic_gym.studies.zwidth.sweep import ZwidthResult, run_zwidth
+from haptic_gym.studies.zwidth.testing import fake_boundary
 
 #: Expected values come from simulated episodes: .ci/run repeats these on the other libm path.
 pytestmark = pytest.mark.libm
 
 TS = 2e-4
-FAKE = "haptic_gym.zwidth.testing:fake_point"
-SLOW_FAKE = "haptic_gym.zwidth.testing:slow_fake_point"
+FAKE = "haptic_gym.studies.zwidth.testing:fake_point"
+SLOW_FAKE = "haptic_gym.studies.zwidth.testing:slow_fake_point"
 
 
 def synthetic(z: np.ndarray, energy: np.ndarray | None = None) -> dict:
@@ -182,7 +182,7 @@ def test_a_3x3_sweep_end_to_end_and_its_resume(tmp_path):
     # the active paper wall at the top corner: none fails, prioritized-box holds (B = -150)
     assert first.maps["none"][:, 0].sum() == 0
     assert first.area("prioritized-box") > first.area("none") > 0
-    from haptic_gym.zwidth.sweep import write_reports
+    from haptic_gym.studies.zwidth.sweep import write_reports
 
     paths = write_reports(first, tmp_path)
     doc = json.loads((tmp_path / "zwidth.json").read_text())
@@ -212,7 +212,7 @@ def test_a_3x3_sweep_end_to_end_and_its_resume(tmp_path):
 def test_killed_sweep_resumes_without_redoing_points(tmp_path):
     out = tmp_path / "killed"
     code = (
-        "from haptic_gym.zwidth.sweep import run_zwidth;"
+        "from haptic_gym.studies.zwidth.sweep import run_zwidth;"
         f"run_zwidth(['tdpa'], grid=(3, 3), out={str(out)!r}, jobs=2, progress=False,"
         f" episode_fn={SLOW_FAKE!r})"
     )
@@ -265,6 +265,12 @@ def test_rate_and_estimator_are_part_of_a_point(tmp_path):
         (["--controllers", "tdpa", "--velocity", "kalman"], "velocity estimator must be one of"),
         (["--controllers", "tdpa", "--k-range", "0:1e5"], "--k-range must be finite with 0 <"),
         (["--controllers", "tdpa,,none"], "--controllers must be comma-separated"),
+        # --device names a motor preset everywhere else: zwidth's env id is --env only
+        (
+            ["--controllers", "tdpa", "--device", "HapticSlider-v0"],
+            "zwidth takes the env id as --env",
+        ),
+        (["--controllers", "tdpa", "--device", "weak-j2"], "maps always run on the 'equal'"),
     ],
 )
 def test_cli_refuses_bad_input_in_one_line(tmp_path, capsys, args, needle):
@@ -272,6 +278,14 @@ def test_cli_refuses_bad_input_in_one_line(tmp_path, capsys, args, needle):
     err = capsys.readouterr().err.strip()
     assert needle in err and err.startswith("haptic-gym zwidth: error:") and "\n" not in err
     assert not (tmp_path / RESULTS_FILE).exists()  # refused before anything ran
+
+
+def test_zwidth_help_names_env_and_not_device(capsys):
+    """``--env`` is the env id; ``--device`` is no option of ``zwidth`` (it is refused)."""
+    with pytest.raises(SystemExit):
+        main(["zwidth", "--help"])
+    out = capsys.readouterr().out
+    assert "--env" in out and "--device" not in out
 
 
 def test_spectrum_cli_writes_its_figure(tmp_path, capsys):

@@ -6,9 +6,9 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from haptic_gym.leaderboard.episode import EpisodeFn
-from haptic_gym.leaderboard.pool import iter_local
-from haptic_gym.leaderboard.suite import Episode, load_suite
+from haptic_gym.harness.episode import Episode, EpisodeFn
+from haptic_gym.harness.pool import iter_local
+from haptic_gym.leaderboard.suite import load_suite
 
 
 def bench_leaderboard(

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from haptic_gym.leaderboard.store import RESULTS_FILE, ResultsStore
+from haptic_gym.harness.store import RESULTS_FILE, ResultsStore
 from haptic_gym.leaderboard.suite import Suite, load_suite
 
 #: Metrics whose cell means the crosscheck reports for chaotic pairs: what the gate and the
@@ -303,8 +303,8 @@ def compare_runs(
     Raises:
         ValueError: if the runs share no episode, or name more than one suite.
     """
+    from haptic_gym.harness.store import record_key
     from haptic_gym.leaderboard.scoring import score
-    from haptic_gym.leaderboard.store import record_key
 
     ra = list(a) if not isinstance(a, (str, Path)) else load_records(a)
     rb = list(b) if not isinstance(b, (str, Path)) else load_records(b)

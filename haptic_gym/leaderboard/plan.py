@@ -6,7 +6,8 @@ from collections.abc import Sequence
 from dataclasses import replace
 from importlib import metadata
 
-from haptic_gym.leaderboard.suite import DEFAULT_SUITE, Episode, Suite, SuiteError, load_suite
+from haptic_gym.harness.episode import Episode
+from haptic_gym.leaderboard.suite import DEFAULT_SUITE, Suite, SuiteError, load_suite
 
 #: Relative cost of an episode per simulated second, for longest-first scheduling (measured on
 #: suite-v2 with the compiled tick: ``qp`` about 1.5x the closed-form PCs; it was 8x with the

@@ -12,11 +12,15 @@ fixed).
 
 Episodes run in ``spawn``-context worker processes (each builds its own MuJoCo objects), longest
 first, with a tqdm progress bar and time-left estimate on stderr; ``jobs=0`` runs them in the
-calling process, ``backend="ray"`` as Ray tasks (:mod:`.ray_backend`).
+calling process, ``backend="ray"`` as Ray tasks.
 
-The pieces live in small modules: :mod:`.plan` (controllers, entries, order), :mod:`.episode`
-(what one worker runs), :mod:`.pool` and :mod:`.ray_backend` (the backends), :mod:`.store`
-(the results file), :mod:`.versions` (what a record was produced with).
+The leaderboard's own pieces are :mod:`.plan` (controllers, entries, order) and :mod:`.suite`;
+the rest is the run harness every study shares (:mod:`haptic_gym.harness`): the episode and
+what one worker runs (:mod:`~haptic_gym.harness.episode`), the backends
+(:mod:`~haptic_gym.harness.pool`, :mod:`~haptic_gym.harness.ray_backend`), the results file
+(:mod:`~haptic_gym.harness.store`), what a record was produced with
+(:mod:`~haptic_gym.harness.versions`) and the resume-run-store loop
+(:mod:`~haptic_gym.harness.run`).
 
 Example:
     >>> from haptic_gym.leaderboard.runner import run_leaderboard
@@ -30,20 +34,20 @@ Example:
 
 from __future__ import annotations
 
+import contextlib
 import os
-import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from haptic_gym.leaderboard.episode import EpisodeFn, episode_physics, resolve_episode_fn
+from haptic_gym.harness.episode import EpisodeFn, episode_physics, resolve_episode_fn
+from haptic_gym.harness.run import check_backend, progress_bar, reusable, run_pending
+from haptic_gym.harness.store import RESULTS_FILE, ResultsStore, record_key
+from haptic_gym.harness.versions import package_versions
 from haptic_gym.leaderboard.plan import episode_cost, prepare_suite, resolve_controllers
-from haptic_gym.leaderboard.pool import iter_local
-from haptic_gym.leaderboard.store import RESULTS_FILE, ResultsStore, record_key
 from haptic_gym.leaderboard.suite import DEFAULT_SUITE, Suite, SuiteEntry
-from haptic_gym.leaderboard.versions import MATCHED_VERSIONS, package_versions
 from haptic_gym.provenance import environment
 
 #: Default output folder of ``haptic-gym leaderboard`` (relative to the working directory).
@@ -156,14 +160,9 @@ def run_leaderboard(
         ValueError: for an unknown backend.
         RuntimeError: if another run holds the results file.
     """
-    if backend not in ("local", "ray"):
-        raise ValueError(f"backend must be 'local' or 'ray', got {backend!r}")
+    check_backend(backend, address)
     if isinstance(episode_fn, str):
         resolve_episode_fn(episode_fn)  # a bad path is refused before anything runs
-    if backend == "ray":
-        from haptic_gym.leaderboard.ray_backend import check_ray
-
-        check_ray(address)
     t0 = time.perf_counter()
     s, entry_errors, skipped = prepare_suite(suite, seeds, quick, sensing, duration, cells, refine)
     names, cerr = resolve_controllers(controllers)
@@ -174,54 +173,32 @@ def run_leaderboard(
         jobs = os.cpu_count() or 1
     store = ResultsStore(Path(out) / RESULTS_FILE)
     with store.lock():
-        done: dict[tuple, dict[str, Any]] = {}
-        for rec in store.load():
-            same = all(rec.get("versions", {}).get(k) == versions[k] for k in MATCHED_VERSIONS)
-            if same and not fresh and not rec.get("error"):
-                done[record_key(rec)] = rec
+        done = reusable(store, versions, fresh)
         pending = sorted(
             (ep for ep in plan if ep.key() not in done), key=lambda e: (-episode_cost(e), e)
         )
         n_reused = len(plan) - len(pending)
         results: dict[tuple, dict[str, Any]] = {}
         skipped_now: dict[str, str] = {}
-        bar = None
-        if progress and plan:
-            from tqdm import tqdm
-
-            bar = tqdm(
-                total=len(plan),
-                initial=n_reused,
-                unit="ep",
-                desc=f"{s.name}",
-                dynamic_ncols=True,
-                file=sys.stderr,
-            )
-        try:
-            phys = {"physics": dict(s.physics)} if s.physics else {}
-            eps = [ep.to_dict() | phys for ep in pending]
-            if backend == "ray":
-                from haptic_gym.leaderboard.ray_backend import iter_ray
-
-                it = iter_ray(eps, episode_fn, address=address, num_cpus=jobs or None)
-            else:
-                it = iter_local(eps, episode_fn, jobs)
-            for rec in it:
+        bar = progress_bar(len(plan), n_reused, "ep", s.name, enabled=progress)
+        phys = {"physics": dict(s.physics)} if s.physics else {}
+        eps = [ep.to_dict() | phys for ep in pending]
+        run = run_pending(
+            store,
+            eps,
+            episode_fn,
+            jobs,
+            backend,
+            address,
+            bar,
+            label=lambda rec: f"{rec['controller']} {rec['scenario']}",
+        )
+        with contextlib.closing(run):
+            for rec in run:
                 if rec.get("skipped"):  # a worker without an optional extra: no failure
                     skipped_now[_label(rec)] = rec["skipped"]
-                    if bar is not None:
-                        bar.update()
-                    continue
-                if not rec.get("transient"):
-                    store.append(rec)
-                results[record_key(rec)] = rec
-                if bar is not None:
-                    bar.set_postfix_str(f"{rec['controller']} {rec['scenario']}", refresh=False)
-                    bar.update()
-        finally:
-            store.close()
-            if bar is not None:
-                bar.close()
+                else:
+                    results[record_key(rec)] = rec
     if skipped_now:
         s = s.without(skipped_now)
         skipped.update(skipped_now)

@@ -24,6 +24,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from haptic_gym.harness.episode import Episode
+
 #: The suite ``haptic-gym leaderboard`` runs unless told otherwise: suite-v3, suite-v2 with four
 #: seeds a cell, so that its ranking and gate verdicts hold on both of glibc's libm paths
 #: (docs/leaderboard.md, "Numbers on another machine" and "Time budget").
@@ -94,74 +96,6 @@ class SuiteEntry:
         parts = pattern.split("/")
         parts += ["*"] * (3 - len(parts))
         return fnmatch.fnmatchcase(self.cell_id, "/".join(parts))
-
-
-@dataclass(frozen=True, order=True)
-class Episode:
-    """One episode to run: everything that determines its numbers.
-
-    Attributes:
-        suite: Suite name (with a ``+quick`` or ``+seedsN`` suffix for variants).
-        controller: Registry name or ``"package.module:Class"``.
-        scenario: Scenario name.
-        device: Device setting.
-        seed: Episode seed.
-        duration: Episode length (s).
-        sensing: Sensing preset of the device (``haptic_gym.device.options.PRESETS``); part of
-            the key (a record without it is ``ideal``), so one suite can hold both presets.
-    """
-
-    suite: str
-    controller: str
-    scenario: str
-    device: str
-    seed: int
-    duration: float
-    sensing: str = "ideal"
-
-    def key(self) -> tuple[str, str, str, str, int, float, str]:
-        """The results-file key: ``(suite, controller, scenario, device, seed, duration,
-        sensing)``."""
-        return (
-            self.suite,
-            self.controller,
-            self.scenario,
-            self.device,
-            self.seed,
-            self.duration,
-            self.sensing,
-        )
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain-JSON form (the key fields of a results record, and ``sensing`` unless ideal)."""
-        out: dict[str, Any] = {
-            "suite": self.suite,
-            "controller": self.controller,
-            "scenario": self.scenario,
-            "device": self.device,
-            "seed": self.seed,
-            "duration": self.duration,
-        }
-        if self.sensing != "ideal":
-            out["sensing"] = self.sensing
-        return out
-
-    @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> Episode:
-        """Inverse of :meth:`to_dict`.
-
-        Raises:
-            KeyError, TypeError, ValueError: for a record without the key fields.
-        """
-        return cls(
-            suite=str(d["suite"]),
-            controller=str(d["controller"]),
-            scenario=str(d["scenario"]),
-            device=str(d["device"]),
-            seed=int(d["seed"]),
-            duration=float(d["duration"]),
-            sensing=str(d.get("sensing", "ideal")),
-        )
 
 
 @dataclass(frozen=True)

@@ -22,6 +22,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from haptic_gym.harness.episode import EpisodeFn
+from haptic_gym.harness.pool import iter_local
+from haptic_gym.harness.store import RESULTS_FILE, ResultsStore, record_key
 from haptic_gym.leaderboard.crosscheck import (
     UNCOMPARED,
     _machine,
@@ -31,9 +34,6 @@ from haptic_gym.leaderboard.crosscheck import (
     pair_key,
     read_results,
 )
-from haptic_gym.leaderboard.episode import EpisodeFn
-from haptic_gym.leaderboard.pool import iter_local
-from haptic_gym.leaderboard.store import RESULTS_FILE, ResultsStore, record_key
 from haptic_gym.leaderboard.suite import Suite, SuiteError, load_suite
 
 
@@ -112,7 +112,7 @@ def _suite_for(name: str, override: str | Suite | None) -> Suite:
 
 def _episode(rec: Mapping[str, Any]) -> dict[str, Any]:
     """What to re-run: the record's key and the physics it recorded."""
-    from haptic_gym.leaderboard.suite import Episode
+    from haptic_gym.harness.episode import Episode
 
     ep = Episode.from_dict(rec).to_dict()
     phys = ((rec.get("environment") or {}).get("physics") or {}) if isinstance(rec, dict) else {}
@@ -156,7 +156,7 @@ def verify_results(
         ValueError: for ``sample < 1``.
         SuiteError: if the suite whose tolerances apply cannot be loaded.
     """
-    from haptic_gym.leaderboard.versions import package_versions
+    from haptic_gym.harness.versions import package_versions
     from haptic_gym.provenance import machine_differences
 
     if sample < 1:
@@ -457,7 +457,7 @@ def verify_against(
             re-run.
         SuiteError: if the suite cannot be loaded.
     """
-    from haptic_gym.leaderboard.versions import package_versions
+    from haptic_gym.harness.versions import package_versions
     from haptic_gym.provenance import environment
 
     if sample is not None and sample < 1:

@@ -6,7 +6,7 @@ import os
 from collections.abc import Sequence
 from pathlib import Path
 
-from haptic_gym.zwidth.grid import DEFAULT_ENV, DEFAULT_RATE, Point
+from haptic_gym.studies.zwidth.grid import DEFAULT_ENV, DEFAULT_RATE, Point
 
 #: The default contact cell: the paper's active wall (K = 20 kN/m, B = -130 N·s/m), pressed.
 DEFAULT_CELL = (20000.0, -130.0)
@@ -30,9 +30,9 @@ def force_spectra(
         ValueError: for an unknown PC or operator.
     """
     from haptic_gym.metrics import force_spectrum, force_spectrum_share
-    from haptic_gym.zwidth.criterion import verdict
-    from haptic_gym.zwidth.episode import OPERATORS, run_operator
-    from haptic_gym.zwidth.sweep import check_controllers
+    from haptic_gym.studies.zwidth.criterion import verdict
+    from haptic_gym.studies.zwidth.episode import OPERATORS, run_operator
+    from haptic_gym.studies.zwidth.sweep import check_controllers
 
     names = check_controllers(controllers)
     osc = {o[0]: o[4] for o in OPERATORS}

@@ -1,6 +1,6 @@
-"""Ray backend: the leaderboard's episodes as Ray tasks (``pip install haptic-gym[ray]``).
+"""Ray backend: a study's episodes as Ray tasks (``pip install haptic-gym[ray]``).
 
-Each episode is one task of :func:`haptic_gym.leaderboard.episode.run_one` (one CPU each), so a
+Each episode is one task of :func:`haptic_gym.harness.episode.run_one` (one CPU each), so a
 record is the same, number for number, as with the local backend; the driver still writes the
 results file, so resume works the same. With ``address=None`` a local Ray instance is started
 (and stopped afterwards); with an address (``"ray://head:10001"``, ``"auto"``) the tasks go to
@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
 
-from haptic_gym.leaderboard.episode import EpisodeFn, crash_record, run_one
+from haptic_gym.harness.episode import EpisodeFn, crash_record, run_one
 
 
 def check_ray(address: str | None) -> None:
@@ -39,8 +39,8 @@ def iter_ray(
     """Run episodes as Ray tasks and yield their records as they finish.
 
     Args:
-        episodes: :meth:`~haptic_gym.leaderboard.suite.Episode.to_dict` forms.
-        episode_fn: See :func:`~haptic_gym.leaderboard.episode.resolve_episode_fn`.
+        episodes: :meth:`~haptic_gym.harness.episode.Episode.to_dict` forms.
+        episode_fn: See :func:`~haptic_gym.harness.episode.resolve_episode_fn`.
         address: Ray cluster address; ``None`` starts a local instance.
         num_cpus: CPUs of a local instance (``None``: all); ignored with an address.
 

@@ -15,7 +15,7 @@ from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
-from haptic_gym.leaderboard.suite import Episode
+from haptic_gym.harness.episode import Episode
 
 #: Name of the results file inside the output folder.
 RESULTS_FILE = "results.jsonl"
@@ -120,7 +120,7 @@ class ResultsStore:
                 fcntl.flock(lf, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except OSError:
                 raise RuntimeError(
-                    f"another leaderboard run is writing {self.path}; wait for it or use --out"
+                    f"another run is writing {self.path}; wait for it or use --out"
                 ) from None
             try:
                 yield

@@ -21,17 +21,25 @@ least two seeds). A setting passes a cell when every metric is within tolerance 
 the table counts both. ``haptic-gym bench convergence`` prints it; ``tests/test_convergence.py``
 runs a CI-sized subset; the default physics of :mod:`haptic_gym.loop` is the cheapest setting
 that passes every cell of the default suite (``docs/env.md``, "Physics: the convergence study").
+
+The episodes run on the run harness (:mod:`haptic_gym.harness`): each is an
+:class:`~haptic_gym.harness.episode.Episode` with its setting as ``physics``, run by
+:func:`~haptic_gym.harness.episode.run_one` in the spawn worker pool; no results file is kept.
 """
 
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
+from haptic_gym.harness.episode import Episode
+from haptic_gym.harness.pool import iter_local
+from haptic_gym.harness.run import progress_bar
+from haptic_gym.harness.store import record_key
 
 __all__ = [
     "LEGACY",
@@ -66,6 +74,8 @@ class PhysicsSetting:
         return {"integrator": self.integrator, "substeps": self.substeps}
 
 
+#: The ``suite`` field of the study's episode keys (with the setting: ``convergence:RK4x1``).
+SUITE = "convergence"
 #: The reference: RK4 refined 4× (0.05 ms physics step under the 0.2 ms held torque).
 REFERENCE = PhysicsSetting("reference", "RK4", 4)
 #: The first wave's default (semi-implicit Euler, 2 substeps), kept for comparison.
@@ -92,42 +102,27 @@ TOLERANCES: dict[str, tuple[float, float]] = {
 }
 
 
-def _episode(job: tuple[str, str, str, int, float, str, int, Any]) -> tuple[tuple, dict]:
-    controller, scenario, device, seed, duration, integrator, substeps, sensing = job
-    from haptic_gym.scenarios import run_episode
-
-    try:
-        m = run_episode(
-            controller,
-            scenario,
-            seed=seed,
-            device=device,
-            duration=duration,
-            integrator=integrator,
-            substeps=substeps,
-            sensing=sensing,
-        )
-    except Exception as exc:  # a failed episode is reported, never hides the others
-        m = {"error": f"{type(exc).__name__}: {exc}"}
-    return job, m
-
-
-def _job(pc: str, cell: Mapping[str, Any], seed: int, s: PhysicsSetting, sensing: str) -> tuple:
-    """One episode of the study, as the tuple :func:`_episode` runs (and results are keyed by)."""
-    return (
+def _episode(
+    pc: str, cell: Mapping[str, Any], seed: int, s: PhysicsSetting, sensing: str
+) -> Episode:
+    """One episode of the study as a run-harness key; its physics setting names the ``suite``
+    field (``convergence:RK4x4``), so the settings of one cell never share a key."""
+    return Episode(
+        f"{SUITE}:{s.integrator}x{s.substeps}",
         pc,
         cell["scenario"],
         cell["device"],
         int(seed),
         float(cell["duration_s"]),
-        s.integrator,
-        s.substeps,
         sensing,
     )
 
 
-def _init_worker() -> None:
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
+def _metrics(rec: Mapping[str, Any]) -> dict[str, Any]:
+    """A record's metrics (``nan`` for a non-finite value), or ``{"error": message}``."""
+    if rec.get("error") or rec.get("metrics") is None:
+        return {"error": str(rec.get("error") or rec.get("skipped") or "no metrics")}
+    return {k: math.nan if v is None else v for k, v in rec["metrics"].items()}
 
 
 def run_study(
@@ -156,31 +151,20 @@ def run_study(
         failed, with its ``errors``).
     """
     all_settings = [reference, *settings]
-    jobs = []
+    todo = []
     for c in cells:
         for pc in controllers:
             for s in all_settings:
                 for seed in c["seeds"]:
-                    jobs.append(_job(pc, c, seed, s, sensing))
+                    ep = _episode(pc, c, seed, s, sensing).to_dict()
+                    todo.append(ep | {"physics": s.env_kwargs()})
     results: dict[tuple, dict] = {}
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(jobs), unit="episode", desc="convergence")
-    if workers > 1:
-        from concurrent.futures import ProcessPoolExecutor
-
-        with ProcessPoolExecutor(workers, initializer=_init_worker) as ex:
-            for job, m in ex.map(_episode, jobs, chunksize=1):
-                results[job] = m
-                if bar is not None:
-                    bar.update()
-    else:
-        for job in jobs:
-            results[job] = _episode(job)[1]
-            if bar is not None:
-                bar.update()
+    bar = progress_bar(len(todo), 0, "episode", "convergence", enabled=progress)
+    # workers=1 runs in this process (jobs=0), more in the harness's spawn worker pool
+    for rec in iter_local(todo, None, workers if workers > 1 else 0):
+        results[record_key(rec)] = _metrics(rec)
+        if bar is not None:
+            bar.update()
     if bar is not None:
         bar.close()
     rows = []
@@ -194,7 +178,7 @@ def run_study(
                 "errors": [],
             }
             for s in all_settings:
-                eps = [results[_job(pc, c, seed, s, sensing)] for seed in c["seeds"]]
+                eps = [results[_episode(pc, c, seed, s, sensing).key()] for seed in c["seeds"]]
                 vals, ses = {}, {}
                 for metric in TOLERANCES:
                     xs = [

@@ -1,4 +1,10 @@
-"""The ``haptic-gym`` command (also ``python -m haptic_gym``).
+"""The ``haptic-gym`` command (also ``python -m haptic_gym``): the command-line layer.
+
+This package is the top layer (``docs/architecture.md``): its modules parse options and call
+the layers below; nothing imports it back. The main parser and the ``run``, ``bench`` and
+``tables`` commands are here; :mod:`.leaderboard` (``leaderboard``, ``bench leaderboard``),
+:mod:`.zwidth` (``zwidth``, ``spectrum``) and :mod:`.operators` (``train-operator``,
+``eval-operator``) add their sub-commands.
 
 Every option is checked by its ``type=`` (:mod:`haptic_gym.validation`) or, for names that
 need the registry, before the work starts; a bad value ends the command with exit status 2
@@ -72,7 +78,7 @@ def _bench(args: argparse.Namespace) -> int:
 
         print(bench_env(seconds=args.seconds, controller=args.controller))
     elif args.what == "leaderboard":
-        from haptic_gym.leaderboard.cli import bench_cli
+        from haptic_gym.cli.leaderboard import bench_cli
 
         return bench_cli(args)
     elif args.what == "convergence":
@@ -87,7 +93,7 @@ def _bench_analytic(args: argparse.Namespace) -> int:
     import json
     import os
 
-    from haptic_gym.analytic import plot_study, run_study, study_markdown
+    from haptic_gym.studies.analytic import plot_study, run_study, study_markdown
 
     study = run_study()
     print(study_markdown(study))
@@ -109,9 +115,9 @@ def _bench_convergence(args: argparse.Namespace) -> int:
     import json
     import os
 
-    from haptic_gym.convergence import convergence_markdown, run_study
     from haptic_gym.leaderboard.suite import load_suite
     from haptic_gym.passivity import list_controllers
+    from haptic_gym.studies.convergence import convergence_markdown, run_study
 
     suite = load_suite(args.suite)
     cells = [
@@ -328,7 +334,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--json", action="store_true", help="print the metrics as JSON")
     r.set_defaults(func=_run)
-    from haptic_gym.leaderboard.cli import add_leaderboard_parser
+    from haptic_gym.cli.leaderboard import add_leaderboard_parser
 
     add_leaderboard_parser(sub)
     t = sub.add_parser(
@@ -342,10 +348,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--print", action="store_true", help="print the named tables instead of rewriting"
     )
     t.set_defaults(func=_tables)
-    from haptic_gym.operators.cli import add_train_parser
+    from haptic_gym.cli.operators import add_train_parser
 
     add_train_parser(sub)
-    from haptic_gym.zwidth.cli import add_zwidth_parsers
+    from haptic_gym.cli.zwidth import add_zwidth_parsers
 
     add_zwidth_parsers(sub)
     return p
@@ -380,7 +386,3 @@ def _one_line_warning(message, category, filename, lineno, line=None) -> str:
     if issubclass(category, UnsafeCheckpointWarning):
         return ""
     return f"haptic-gym: warning: {' '.join(str(message).split())}\n"
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,7 +1,7 @@
 """A physics-free stand-in for a map point, to test the sweep machinery (its numbers mean
 nothing about haptics).
 
-:func:`fake_point` has :func:`~haptic_gym.zwidth.episode.zwidth_episode`'s signature and
+:func:`fake_point` has :func:`~haptic_gym.studies.zwidth.episode.zwidth_episode`'s signature and
 calls a point stable when ``B >= FAKE_MARGIN[controller] + K·T/2`` (the Colgate-Schenkel form
 with a margin per PC: 0 N·s/m for ``none``, -100 N·s/m for any other PC), so a test knows each
 map's area. :func:`slow_fake_point` sleeps ``$HAPTIC_GYM_FAKE_SLEEP`` s (default 0.1) first.
@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 import time
 
-from haptic_gym.zwidth.grid import Point
+from haptic_gym.studies.zwidth.grid import Point
 
 #: Damping margin of the fake boundary per PC (N·s/m); any PC not named here gets -100.
 FAKE_MARGIN = {"none": 0.0}

@@ -1,7 +1,9 @@
-"""What one worker runs: one episode, turned into its record (never raises for a failing episode).
+"""An episode of a study: its key (:class:`Episode`) and what one worker runs (:func:`run_one`).
 
-The episode function is :func:`haptic_gym.scenarios.run_episode` unless a test or a study
-passes another (a callable or a ``"module:function"`` path).
+:func:`run_one` turns one episode into its record and never raises for a failing episode. The
+episode function is :func:`haptic_gym.scenarios.run_episode` unless a test or a study passes
+another (a callable or a ``"module:function"`` path): the Z-width sweep passes its map point,
+whose ``scenario`` field is the point's string.
 """
 
 from __future__ import annotations
@@ -11,14 +13,84 @@ import math
 import time
 import traceback
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from datetime import datetime, timezone
 from typing import Any
 
-from haptic_gym.leaderboard.suite import Episode
-from haptic_gym.leaderboard.versions import package_versions
+from haptic_gym.harness.versions import package_versions
 from haptic_gym.provenance import environment
 
 EpisodeFn = Callable[..., Mapping[str, float]]
+
+
+@dataclass(frozen=True, order=True)
+class Episode:
+    """One episode to run: everything that determines its numbers.
+
+    Attributes:
+        suite: The study's name for its records: a leaderboard suite's (with a ``+quick`` or
+            ``+seedsN`` suffix for variants), ``zwidth``, ``convergence/<setting>``.
+        controller: Registry name or ``"package.module:Class"``.
+        scenario: Scenario name.
+        device: Device setting.
+        seed: Episode seed.
+        duration: Episode length (s).
+        sensing: Sensing preset of the device (``haptic_gym.device.options.PRESETS``); part of
+            the key (a record without it is ``ideal``), so one suite can hold both presets.
+    """
+
+    suite: str
+    controller: str
+    scenario: str
+    device: str
+    seed: int
+    duration: float
+    sensing: str = "ideal"
+
+    def key(self) -> tuple[str, str, str, str, int, float, str]:
+        """The results-file key: ``(suite, controller, scenario, device, seed, duration,
+        sensing)``."""
+        return (
+            self.suite,
+            self.controller,
+            self.scenario,
+            self.device,
+            self.seed,
+            self.duration,
+            self.sensing,
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-JSON form (the key fields of a results record, and ``sensing`` unless ideal)."""
+        out: dict[str, Any] = {
+            "suite": self.suite,
+            "controller": self.controller,
+            "scenario": self.scenario,
+            "device": self.device,
+            "seed": self.seed,
+            "duration": self.duration,
+        }
+        if self.sensing != "ideal":
+            out["sensing"] = self.sensing
+        return out
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> Episode:
+        """Inverse of :meth:`to_dict`.
+
+        Raises:
+            KeyError, TypeError, ValueError: for a record without the key fields.
+        """
+        return cls(
+            suite=str(d["suite"]),
+            controller=str(d["controller"]),
+            scenario=str(d["scenario"]),
+            device=str(d["device"]),
+            seed=int(d["seed"]),
+            duration=float(d["duration"]),
+            sensing=str(d.get("sensing", "ideal")),
+        )
+
 
 #: Key of an episode function's result that holds why the episode diverged (a string, kept in
 #: the record's ``reason``, never among the metrics).
@@ -172,7 +244,7 @@ def crash_record(ep: Mapping[str, Any], msg: str) -> dict[str, Any]:
     runner does not store it, so the next run tries again).
 
     Args:
-        ep: :meth:`~haptic_gym.leaderboard.suite.Episode.to_dict` fields.
+        ep: :meth:`Episode.to_dict` fields.
         msg: What happened (one line).
     """
     return {

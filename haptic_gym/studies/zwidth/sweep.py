@@ -1,18 +1,19 @@
-"""The Z-width sweep: every (PC, K, B) point through the leaderboard's pool and results store.
+"""The Z-width sweep: every (PC, K, B) point through the run harness's pool and results store.
 
-Each point is one record of ``<out>/results.jsonl`` (the leaderboard's
-:class:`~haptic_gym.leaderboard.store.ResultsStore`: JSON lines with a CRC, fsynced, repaired
+Each point is one record of ``<out>/results.jsonl`` (the run harness's
+:class:`~haptic_gym.harness.store.ResultsStore`: JSON lines with a CRC, fsynced, repaired
 on load, locked per run), keyed by ``(suite="zwidth", controller, scenario=<point string>,
 device, seed, duration=0)``; a killed sweep resumes without redoing the stored points (a
 record is reused only with the same haptic_gym source, MuJoCo and numpy versions, as in the
-leaderboard). Points run in ``spawn`` worker processes (:func:`~haptic_gym.leaderboard.pool.
-iter_local`), or as Ray tasks (``backend="ray"``), with a tqdm progress bar.
+leaderboard). Points run in ``spawn`` worker processes
+(:func:`~haptic_gym.harness.pool.iter_local`), or as Ray tasks (``backend="ray"``), with a tqdm
+progress bar (:func:`~haptic_gym.harness.run.run_pending`).
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
-import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -21,17 +22,17 @@ from typing import Any
 
 import numpy as np
 
-from haptic_gym.leaderboard.episode import EpisodeFn
-from haptic_gym.leaderboard.pool import iter_local
-from haptic_gym.leaderboard.store import RESULTS_FILE, ResultsStore, record_key
-from haptic_gym.leaderboard.suite import Episode
-from haptic_gym.leaderboard.versions import MATCHED_VERSIONS, package_versions
-from haptic_gym.zwidth.grid import (
+from haptic_gym.harness.episode import Episode, EpisodeFn
+from haptic_gym.harness.run import check_backend, progress_bar, reusable, run_pending
+from haptic_gym.harness.store import RESULTS_FILE, ResultsStore, record_key
+from haptic_gym.harness.versions import package_versions
+from haptic_gym.studies.zwidth.grid import (
     DEFAULT_B_RANGE,
     DEFAULT_ENV,
     DEFAULT_GRID,
     DEFAULT_K_RANGE,
     DEFAULT_RATE,
+    MAP_PRESET,
     Point,
     axes,
     check_rate,
@@ -39,7 +40,7 @@ from haptic_gym.zwidth.grid import (
 )
 
 #: The episode function of a point.
-EPISODE_FN = "haptic_gym.zwidth.episode:zwidth_episode"
+EPISODE_FN = "haptic_gym.studies.zwidth.episode:zwidth_episode"
 #: Suite name of the records.
 SUITE = "zwidth"
 #: The reference map every PC's area is divided by.
@@ -93,14 +94,14 @@ class ZwidthResult:
     def to_json(self) -> dict[str, Any]:
         """Plain-JSON report: the grid, each PC's map, area and ratio to ``none``."""
         from haptic_gym.provenance import environment
-        from haptic_gym.zwidth.criterion import (
+        from haptic_gym.studies.zwidth.criterion import (
             DECAY_RATIO,
             ENERGY_TOL,
             LATE_SHARE,
             OSCILLATION_TOL,
             OSCILLATION_WINDOW,
         )
-        from haptic_gym.zwidth.episode import OPERATORS, START_GAP
+        from haptic_gym.studies.zwidth.episode import OPERATORS, START_GAP
 
         k_span = float(np.log10(self.ks[-1] / self.ks[0]))
         return {
@@ -225,7 +226,7 @@ def plan(
         for i, k in enumerate(ks):
             for j, b in enumerate(bs):
                 p = Point(float(k), float(b), rate, velocity, env)
-                out[(pc, i, j)] = Episode(SUITE, pc, p.spec(), "equal", seed, 0.0, sensing)
+                out[(pc, i, j)] = Episode(SUITE, pc, p.spec(), MAP_PRESET, seed, 0.0, sensing)
     return out
 
 
@@ -263,7 +264,7 @@ def run_zwidth(
         fresh: Ignore (but keep) stored points.
         episode_fn: The point's episode function (tests pass a fast stand-in).
         backend: ``"local"`` (worker processes) or ``"ray"`` (Ray tasks, for big grids: the
-            leaderboard's :mod:`~haptic_gym.leaderboard.ray_backend`).
+            run harness's :mod:`~haptic_gym.harness.ray_backend`).
         address: Ray cluster address (``backend="ray"``); ``None`` starts a local instance
             with ``jobs`` CPUs.
 
@@ -277,56 +278,29 @@ def run_zwidth(
     from haptic_gym.device.options import VELOCITY_ESTIMATORS
 
     t0 = time.perf_counter()
-    if backend not in ("local", "ray"):
-        raise ValueError(f"backend must be 'local' or 'ray', got {backend!r}")
+    check_backend(backend, address)
     names = check_controllers(controllers)
     rate = check_rate(rate)
     if velocity not in VELOCITY_ESTIMATORS:
         raise ValueError(
             f"velocity estimator must be one of {', '.join(VELOCITY_ESTIMATORS)}, got {velocity!r}"
         )
-    if backend == "ray":
-        from haptic_gym.leaderboard.ray_backend import check_ray
-
-        check_ray(address)
     ks, bs = axes(grid, k_range, b_range)
     eps = plan(names, ks, bs, rate, velocity, env, seed)
     versions = package_versions(episode_fn)
     if jobs is None:
         jobs = os.cpu_count() or 1
     store = ResultsStore(Path(out) / RESULTS_FILE)
-    results: dict[tuple, dict[str, Any]] = {}
     with store.lock():
-        for rec in store.load():
-            same = all(rec.get("versions", {}).get(k) == versions[k] for k in MATCHED_VERSIONS)
-            if same and not fresh and not rec.get("error"):
-                results[record_key(rec)] = rec
+        results = reusable(store, versions, fresh)
         pending = [ep for ep in eps.values() if ep.key() not in results]
         n_reused = len(eps) - len(pending)
-        bar = None
-        if progress and eps:
-            from tqdm import tqdm
-
-            bar = tqdm(total=len(eps), initial=n_reused, unit="pt", desc="zwidth", file=sys.stderr)
-        try:
-            todo = [ep.to_dict() for ep in pending]
-            if backend == "ray":
-                from haptic_gym.leaderboard.ray_backend import iter_ray
-
-                it = iter_ray(todo, episode_fn, address=address, num_cpus=jobs or None)
-            else:
-                it = iter_local(todo, episode_fn, jobs)
-            for rec in it:
-                if not rec.get("transient"):
-                    store.append(rec)
+        bar = progress_bar(len(eps), n_reused, "pt", "zwidth", enabled=progress)
+        todo = [ep.to_dict() for ep in pending]
+        run = run_pending(store, todo, episode_fn, jobs, backend, address, bar)
+        with contextlib.closing(run):
+            for rec in run:
                 results[record_key(rec)] = rec
-                if bar is not None:
-                    bar.set_postfix_str(rec["controller"], refresh=False)
-                    bar.update()
-        finally:
-            store.close()
-            if bar is not None:
-                bar.close()
     maps = {pc: np.full((len(ks), len(bs)), np.nan) for pc in names}
     recs: dict[str, dict[tuple[int, int], dict[str, Any]]] = {pc: {} for pc in names}
     errors: dict[str, str] = {}

@@ -1,6 +1,7 @@
 """What a result was produced with: package versions, a digest of the source, the episode function.
 
-A stored record is reused only if the :data:`MATCHED_VERSIONS` of the running code match it.
+A stored record (of the leaderboard, the Z-width sweep, any study on :mod:`haptic_gym.harness`)
+is reused only if the :data:`MATCHED_VERSIONS` of the running code match it.
 """
 
 from __future__ import annotations
@@ -22,8 +23,8 @@ MATCHED_VERSIONS = ("haptic_gym", "source", "mujoco", "numpy", "episode_fn")
 #: left out of :func:`source_digest`, so that re-scoring or re-drawing reuses every stored
 #: episode; ``tests/test_leaderboard.py`` checks that running an episode imports none of them.
 REPORT_ONLY = (
+    "cli/leaderboard.py",
     "leaderboard/aggregate.py",
-    "leaderboard/cli.py",
     "leaderboard/crosscheck.py",
     "leaderboard/figures.py",
     "leaderboard/page.py",

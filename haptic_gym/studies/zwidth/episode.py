@@ -12,7 +12,7 @@ The standard operator (:data:`OPERATORS`), each episode starting with the handle
 
 They run in that order and a point stops at its first unstable episode (the point is unstable
 whatever the rest would show); an episode stops as soon as its true energy deficit at an
-operator step passes :data:`~haptic_gym.zwidth.criterion.ENERGY_TOL` (decided).
+operator step passes :data:`~haptic_gym.studies.zwidth.criterion.ENERGY_TOL` (decided).
 
 1.6 simulated seconds (8000 ticks) a point: short enough for a 20 × 20 map in about a minute
 and a half on two cores (``docs/zwidth.md``), long enough for an unstable wall to pump tens of
@@ -26,8 +26,8 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from haptic_gym.zwidth.criterion import ENERGY_TOL, verdict
-from haptic_gym.zwidth.grid import DEFAULT_RATE, Point
+from haptic_gym.studies.zwidth.criterion import ENERGY_TOL, verdict
+from haptic_gym.studies.zwidth.grid import DEFAULT_RATE, Point
 
 #: Handle start above the wall surface (m).
 START_GAP = 0.002
@@ -115,7 +115,7 @@ def zwidth_episode(
     duration: float | None = None,
     sensing: str = "ideal",
 ) -> dict[str, float]:
-    """The episode function of a map point (the leaderboard pool's signature).
+    """The episode function of a map point (the run harness's episode signature).
 
     Args:
         controller: PC name or import path.

@@ -1,7 +1,7 @@
 """The K × B grid of a Z-width map: its defaults, its parsing, its points and its area.
 
 A point is named by a string (the ``scenario`` field of its results record, so the
-leaderboard's results store keys it): ``zwidth:K=<N/m>:B=<N·s/m>:rate=<Hz>:velocity=<name>:
+run harness's results store keys it): ``zwidth:K=<N/m>:B=<N·s/m>:rate=<Hz>:velocity=<name>:
 env=<id>``.
 """
 
@@ -22,8 +22,11 @@ DEFAULT_B_RANGE = (-150.0, 150.0)
 DEFAULT_RATE = 5000.0
 #: Largest grid side.
 MAX_SIDE = 200
-#: The env a map runs on by default.
+#: The env a map runs on by default (an env id; ``--env``).
 DEFAULT_ENV = "HapticWall-v0"
+#: The motor preset every map point runs on (``haptic_gym.device.settings``; the records'
+#: ``device`` field).
+MAP_PRESET = "equal"
 #: Prefix of a point's scenario string.
 PREFIX = "zwidth"
 

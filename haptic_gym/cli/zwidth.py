@@ -12,16 +12,17 @@ import argparse
 import sys
 from pathlib import Path
 
-from haptic_gym.validation import arg_int, arg_out_dir
-from haptic_gym.zwidth.grid import (
+from haptic_gym.studies.zwidth.grid import (
     DEFAULT_B_RANGE,
     DEFAULT_ENV,
     DEFAULT_GRID,
     DEFAULT_K_RANGE,
     DEFAULT_RATE,
+    MAP_PRESET,
     parse_grid,
     parse_range,
 )
+from haptic_gym.validation import arg_int, arg_out_dir
 
 #: Largest ``--jobs``.
 MAX_JOBS = 1024
@@ -34,14 +35,33 @@ def _names(text: str) -> list[str]:
     return items
 
 
+def refuse_device(value: str | None) -> None:
+    """Refuse ``zwidth --device``: the env id is ``--env``, and a map's motor preset is fixed.
+
+    Args:
+        value: What was given to ``--device`` (``None``: the option was not used).
+
+    Raises:
+        ValueError: when ``--device`` was given, naming the option to use instead.
+    """
+    if value is None:
+        return
+    raise ValueError(
+        f"--device {value!r}: zwidth takes the env id (such as HapticWall-v0) as --env; "
+        f"--device names a motor preset in the other commands, and Z-width maps always run "
+        f"on the {MAP_PRESET!r} preset"
+    )
+
+
 def run_zwidth_cli(args: argparse.Namespace) -> int:
     """Run the sweep, print the Markdown table, write JSON, Markdown and one map per PC.
 
     Returns:
         0, or 130 if interrupted (finished points are kept; the next run resumes).
     """
-    from haptic_gym.zwidth.sweep import run_zwidth, write_reports
+    from haptic_gym.studies.zwidth.sweep import run_zwidth, write_reports
 
+    refuse_device(getattr(args, "refused_device", None))
     grid = parse_grid(args.grid)
     k_range = parse_range("--k-range", args.k_range, positive=True)
     b_range = parse_range("--b-range", args.b_range)
@@ -80,7 +100,7 @@ def run_zwidth_cli(args: argparse.Namespace) -> int:
 
 def run_spectrum_cli(args: argparse.Namespace) -> int:
     """Write the force-spectrum figure of each PC on one cell and print each share > 100 Hz."""
-    from haptic_gym.zwidth.spectrum import force_spectra, write_spectrum_figure
+    from haptic_gym.studies.zwidth.spectrum import force_spectra, write_spectrum_figure
 
     spectra = force_spectra(
         _names(args.controllers),
@@ -117,8 +137,8 @@ def add_zwidth_parsers(sub: argparse._SubParsersAction) -> None:
     """Add ``zwidth`` and ``spectrum`` to ``haptic-gym``'s sub-parsers."""
     from haptic_gym.device.options import VELOCITY_ESTIMATORS
     from haptic_gym.loop import LOOP_RATES
-    from haptic_gym.zwidth.episode import OPERATORS
-    from haptic_gym.zwidth.spectrum import DEFAULT_CELL
+    from haptic_gym.studies.zwidth.episode import OPERATORS
+    from haptic_gym.studies.zwidth.spectrum import DEFAULT_CELL
 
     z = sub.add_parser(
         "zwidth",
@@ -156,11 +176,12 @@ def add_zwidth_parsers(sub: argparse._SubParsersAction) -> None:
     )
     z.add_argument(
         "--env",
-        "--device",
-        dest="env",
         default=DEFAULT_ENV,
         help="env id (default %(default)s; another env must take HapticWall-v0's keywords)",
     )
+    # --device was once an alias of --env here, while everywhere else it names a motor preset:
+    # refused with a message that says which option means what, never taken silently
+    z.add_argument("--device", dest="refused_device", default=None, help=argparse.SUPPRESS)
     z.add_argument("--seed", type=arg_int(0, 2**31 - 1), default=0)
     z.add_argument(
         "--out",

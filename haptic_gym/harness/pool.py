@@ -1,6 +1,6 @@
 """The local backend: episodes in ``spawn``-context worker processes (``jobs=0``: in this one).
 
-Each worker builds its own MuJoCo objects and runs :func:`~haptic_gym.leaderboard.episode.run_one`;
+Each worker builds its own MuJoCo objects and runs :func:`~haptic_gym.harness.episode.run_one`;
 a worker that dies restarts the pool (see :func:`iter_local`). A worker ends when the process
 that started it dies, SIGKILL included (:func:`follow_parent`).
 """
@@ -19,7 +19,7 @@ import time
 from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
 
-from haptic_gym.leaderboard.episode import EpisodeFn, crash_record, run_one
+from haptic_gym.harness.episode import EpisodeFn, crash_record, run_one
 
 
 @contextlib.contextmanager
