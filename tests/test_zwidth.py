@@ -268,7 +268,7 @@ def test_rate_and_estimator_are_part_of_a_point(tmp_path):
         # --device names a motor preset everywhere else: zwidth's env id is --env only
         (
             ["--controllers", "tdpa", "--device", "HapticSlider-v0"],
-            "zwidth takes the env id as --env",
+            "zwidth takes the env id (such as HapticWall-v0) as --env",
         ),
         (["--controllers", "tdpa", "--device", "weak-j2"], "maps always run on the 'equal'"),
     ],
