@@ -467,3 +467,16 @@ def test_report_only_modules_stay_out_of_the_episode_path():
     for rel in REPORT_ONLY:
         assert f"haptic_gym/{rel}" not in loaded, f"running an episode imports {rel}"
     assert "haptic_gym/scenarios.py" in loaded  # the check sees the episode's imports
+
+
+def test_report_only_names_existing_files():
+    """A REPORT_ONLY entry that no longer names a file (a module moved) would put the moved
+    module back into the source digest unnoticed."""
+    from pathlib import Path
+
+    import haptic_gym
+    from haptic_gym.harness.versions import REPORT_ONLY
+
+    root = Path(haptic_gym.__file__).resolve().parent
+    missing = [rel for rel in REPORT_ONLY if not (root / rel).is_file()]
+    assert not missing, f"REPORT_ONLY names files that do not exist: {missing}"
