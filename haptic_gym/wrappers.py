@@ -24,9 +24,15 @@ class PassivityWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     Args:
         env: A haptic_gym environment (e.g. ``gym.make("HapticWall-v0")``).
-        controller: A registry name (``haptic_gym.passivity.list_controllers()``),
-            ``"package.module:Class"``, a ``PassivityController`` instance or ``None``.
+        controller: A registry name (``haptic_gym.passivity.list_controllers()``) or
+            ``"package.module:Class"``, built at the loop's tick period ``1/loop_rate``; a
+            ``PassivityController`` instance, whose ``ts`` must be that period; or ``None``.
         observer: Observer form for a named controller: ``"displacement"`` or ``"power"``.
+
+    Raises:
+        ValueError: (``ConfigError``) For an instance whose ``ts`` (s) is not the loop's tick
+            period, naming both; for an unknown name.
+        TypeError: For an env without a haptic loop.
 
     Adds to ``info`` on every step and reset: ``pc_name``, ``pc_energy`` (J, observer now),
     ``pc_dissipated`` (J, predicted this step), ``pc_residual`` (J, undissipated demand after
@@ -42,10 +48,11 @@ class PassivityWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             )
         gym.utils.RecordConstructorArgs.__init__(self, controller=spec_pc, observer=observer)
         gym.Wrapper.__init__(self, env)
-        from haptic_gym.envs.haptic_wall import make_pc
+        from haptic_gym.envs.physics import make_pc
 
-        self.pc = make_pc(controller, observer)
-        _loop(env).set_controller(self.pc)
+        loop = _loop(env)
+        self.pc = make_pc(controller, observer, loop.ts)
+        loop.set_controller(self.pc)
         self.pc_name = getattr(self.pc, "name", "") or type(self.pc).__name__
 
     def _diagnostics(self, info: dict[str, Any], stepped: bool) -> dict[str, Any]:

@@ -1,17 +1,28 @@
-"""Gymnasium environments."""
+"""Gymnasium environments: one env class, :class:`~haptic_gym.envs.haptic_wall.HapticWallEnv`,
+registered under an env id per device.
 
-#: The Gymnasium id of the haptic wall env on the Delta (registered when ``haptic_gym`` is
-#: imported).
+``config`` holds its settings, ``checks`` their checks, ``physics`` the device and loop,
+``task`` the reward, costs and episode end, ``observation`` the observation, ``rendering``
+the frames.
+"""
+
+#: The env id of the haptic wall env on the Delta (registered when ``haptic_gym`` is imported).
 ENV_ID = "HapticWall-v0"
-#: The Gymnasium id of the same task on the 1-DoF slider (``haptic_gym.envs.haptic_slider``).
+#: The env id of the same env on the 1-DoF slider (``device="slider"``).
 SLIDER_ENV_ID = "HapticSlider-v0"
+#: The device kind each env id configures.
+ENV_DEVICES = {ENV_ID: "delta", SLIDER_ENV_ID: "slider"}
 
 
 def register_envs() -> None:
-    """Register ``HapticWall-v0`` and ``HapticSlider-v0`` with Gymnasium (idempotent)."""
+    """Register ``HapticWall-v0`` and ``HapticSlider-v0`` with Gymnasium (idempotent): both are
+    ``HapticWallEnv``, the device kind set by the id."""
     import gymnasium as gym
 
-    if ENV_ID not in gym.registry:
-        gym.register(id=ENV_ID, entry_point="haptic_gym.envs.haptic_wall:HapticWallEnv")
-    if SLIDER_ENV_ID not in gym.registry:
-        gym.register(id=SLIDER_ENV_ID, entry_point="haptic_gym.envs.haptic_slider:HapticSliderEnv")
+    for env_id, device in ENV_DEVICES.items():
+        if env_id not in gym.registry:
+            gym.register(
+                id=env_id,
+                entry_point="haptic_gym.envs.haptic_wall:HapticWallEnv",
+                kwargs={"device": device},
+            )

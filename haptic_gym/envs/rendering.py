@@ -4,7 +4,8 @@
 render-only ``MjData``), so rendering never writes to the data the haptic loop integrates:
 an episode's numbers are the same with and without frames. :func:`outline_points` and
 :func:`project` say where the device's and the wall's extremities land in a frame (pixels),
-which is how the tests check that nothing is cropped.
+which is how the tests check that nothing is cropped. :class:`EnvView` is an env's side of it:
+the ``"rgb_array"`` renderer or the ``"human"`` viewer, made on first use.
 
 Needs MuJoCo's renderer (``MUJOCO_GL=egl`` headless) for :class:`FrameRenderer` only.
 """
@@ -12,11 +13,22 @@ Needs MuJoCo's renderer (``MUJOCO_GL=egl`` headless) for :class:`FrameRenderer` 
 from __future__ import annotations
 
 import math
+import os
 
 import mujoco
 import numpy as np
 
-__all__ = ["CAMERA", "FrameRenderer", "copy_pose", "outline_points", "project", "shown_geoms"]
+__all__ = [
+    "CAMERA",
+    "EnvView",
+    "FrameRenderer",
+    "copy_pose",
+    "has_display",
+    "outline_points",
+    "project",
+    "render_modes",
+    "shown_geoms",
+]
 
 #: The camera every ``"rgb_array"`` frame is taken from (``envs/delta.xml``).
 CAMERA = "front"
@@ -153,3 +165,59 @@ class FrameRenderer:
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+def has_display() -> bool:
+    """Whether a display exists (``DISPLAY`` or ``WAYLAND_DISPLAY`` is set)."""
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def render_modes() -> list[str]:
+    """The render modes an env offers: ``"human"`` needs a display (``mujoco.viewer`` over GLFW
+    aborts the process without one), ``"rgb_array"`` is always there."""
+    return ["human", "rgb_array"] if has_display() else ["rgb_array"]
+
+
+class EnvView:
+    """An env's frames: a :class:`FrameRenderer` for ``"rgb_array"``, a passive
+    ``mujoco.viewer`` for ``"human"``, each made on first use and dropped when pickled.
+
+    Args:
+        mode: ``"rgb_array"`` or ``"human"``.
+        width, height: Frame size for ``"rgb_array"`` (pixels).
+    """
+
+    def __init__(self, mode: str, width: int, height: int) -> None:
+        self.mode = mode
+        self.width, self.height = width, height
+        self._renderer: FrameRenderer | None = None
+        self._viewer = None
+
+    def render(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray | None:
+        """The frame of ``data``'s pose (``"rgb_array"``, uint8 H×W×3) or a viewer sync
+        (``"human"``, returns ``None``); ``data`` is only read."""
+        if self.mode == "rgb_array":
+            if self._renderer is None:
+                self._renderer = FrameRenderer(model, self.width, self.height)
+            return self._renderer.render(data)
+        if self._viewer is None:
+            import mujoco.viewer
+
+            self._viewer = mujoco.viewer.launch_passive(model, data)
+        self._viewer.sync()
+        return None
+
+    def close(self) -> None:
+        """Release the renderer / viewer (safe to call twice)."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        state["_viewer"] = None
+        return state
