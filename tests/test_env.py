@@ -191,14 +191,13 @@ def test_hand_force_cost_and_workspace_cost() -> None:
     env.reset(seed=0)
     costs = {k: 0.0 for k in COST_TERMS}
     for _ in range(200):  # push the target deep below the wall: >5 N, then the box floor
-        *_x, info = env.step(np.array([0.0, 0.0, -1.0], np.float32))
+        obs, *_x, info = env.step(np.array([0.0, 0.0, -1.0], np.float32))
         for k in COST_TERMS:
             costs[k] += info[f"cost_{k}"]
     assert costs["hand_force"] > 0.0
     assert costs["workspace"] > 0.0
     assert costs["divergence"] == 0.0
     assert info["hand_force"][2] < -5.0  # the hand pushes down (N)
-    obs = env._observation()
     assert obs[12] == 1.0 and obs[8] > 5.0  # in contact, the wall pushes up
 
 
