@@ -297,7 +297,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--controller", default="prioritized-box", help="PC name or pkg.mod:Class")
     r.add_argument("--scenario", default="approach-hold")
     r.add_argument("--seed", type=arg_int(0, MAX_SEED), default=0)
-    r.add_argument("--device", default=None, help="device setting (default: the scenario's)")
+    r.add_argument("--device", default=None, help="motor preset (default: the scenario's)")
     r.add_argument(
         "--duration",
         type=arg_float(0.0, MAX_RECORDED_SECONDS, lo_open=True, unit="s"),

@@ -1,4 +1,4 @@
-"""Scenarios: an operator, a device setting and a duration on the active wall; one episode each.
+"""Scenarios: an operator, a motor preset and a duration on the active wall; one episode each.
 
 ``run_episode`` is what the leaderboard, ``haptic-gym run`` and the notebook call.
 
@@ -12,8 +12,10 @@ Envs are built with ``gym.make("HapticWall-v0", ...)``, the way users make them,
 the leaderboard scores is what users get.
 
 Names are checked in one place: :func:`get_scenario` for scenarios,
-:func:`haptic_gym.device.settings.device_setting` for device settings (both through
-:func:`check_names`).
+:func:`haptic_gym.device.settings.motor_preset` for motor presets (both through
+:func:`check_names`). The keyword ``device`` of these functions, and of the leaderboard's
+episode functions, is the motor preset's name (``"weak-j2"``); the hardware is picked by
+``env_id``.
 """
 
 from __future__ import annotations
@@ -26,9 +28,10 @@ from typing import Any
 
 import numpy as np
 
-# DEVICE_SETTINGS is re-exported: scenarios and device settings are named together
+# the presets are re-exported: scenarios and motor presets are named together
 from haptic_gym.device.settings import DEVICE_SETTINGS as DEVICE_SETTINGS
-from haptic_gym.device.settings import device_setting
+from haptic_gym.device.settings import MOTOR_PRESETS as MOTOR_PRESETS
+from haptic_gym.device.settings import motor_preset
 from haptic_gym.operators.rollout import rollout
 from haptic_gym.operators.scripted import make_operator
 
@@ -42,7 +45,7 @@ class Scenario:
         operator: Scripted operator name (:data:`haptic_gym.operators.SCRIPTED`), or
             ``agent:<name>`` for a shipped trained operator.
         duration: Default episode length (s).
-        device: Default device setting (:data:`DEVICE_SETTINGS`).
+        device: Default motor preset (:data:`MOTOR_PRESETS`).
         operator_kwargs: Operator parameters.
         env_kwargs: ``HapticWall-v0`` parameters (the wall is active unless set here).
         description: One line on what it shows.
@@ -156,7 +159,7 @@ def agent_scenarios() -> dict[str, Scenario]:
     """``agent:<name>`` scenarios of the shipped agents, read from their model cards once.
 
     Returns:
-        ``{"agent:<name>": Scenario}`` with the device setting, episode length and operator
+        ``{"agent:<name>": Scenario}`` with the motor preset, episode length and operator
         rate each agent was trained with.
     """
     from haptic_gym.operators.trained import list_agents, shipped_card
@@ -208,14 +211,14 @@ def get_scenario(name: str) -> Scenario:
 
 
 def check_names(scenario: str, device: str | None = None) -> None:
-    """Refuse an unknown scenario or device-setting name (``device=None``: not checked).
+    """Refuse an unknown scenario or motor-preset name (``device=None``: not checked).
 
     Raises:
         ValueError: naming the unknown value and listing the known ones.
     """
     get_scenario(scenario)
     if device is not None:
-        device_setting(device)
+        motor_preset(device)
 
 
 def make_scenario_env(
@@ -248,7 +251,7 @@ def make_scenario_env(
 
         require_extra("rl", f"scenario {scenario!r} (a trained agent)")
     dev = sc.device if device is None else device
-    kw: dict[str, Any] = {"active_wall": True, "torque_scale": device_setting(dev)}
+    kw: dict[str, Any] = {"active_wall": True, "torque_scale": motor_preset(dev)}
     kw.update(sc.env_kwargs)
     kw.update(env_overrides)
     kw["episode_seconds"] = sc.duration if duration is None else float(duration)
@@ -299,7 +302,7 @@ def run_episode(
     ``diverged`` (0/1), ``ticks`` and ``wall_time_s``.
 
     Raises:
-        ValueError: for an unknown controller, scenario or device setting.
+        ValueError: for an unknown controller, scenario or motor preset.
     """
     return run_episode_with_reason(
         controller, scenario, seed, device, duration, observer, **env_overrides

@@ -10,7 +10,7 @@ import sys
 import numpy as np
 import pytest
 
-from haptic_gym.device.settings import DEVICE_SETTINGS
+from haptic_gym.device.settings import DEVICE_SETTINGS, MOTOR_PRESETS, device_setting, motor_preset
 from haptic_gym.envs import ENV_ID
 from haptic_gym.envs import observation as layout
 from haptic_gym.envs.haptic_wall import HapticWallEnv
@@ -64,7 +64,7 @@ def test_gym_make_path_gives_the_bare_env_numbers(pc, scenario):
     duration = 0.24
     trace, info = run_scenario(pc, scenario, seed=5, duration=duration)
     sc = get_scenario(scenario)
-    kw = {"active_wall": True, "torque_scale": DEVICE_SETTINGS[sc.device], **sc.env_kwargs}
+    kw = {"active_wall": True, "torque_scale": MOTOR_PRESETS[sc.device], **sc.env_kwargs}
     env = HapticWallEnv(controller=pc, record_trace=True, episode_seconds=duration, **kw)
     op = make_operator(
         sc.operator, dt=env.dt, hand_stiffness=env.loop.hand.stiffness, **sc.operator_kwargs
@@ -96,7 +96,8 @@ def test_names_are_checked_in_one_place():
         with pytest.raises(ValueError) as exc:
             call()
         msgs.append(str(exc.value))
-    assert msgs == ["unknown device setting 'weak'; known: " + ", ".join(DEVICE_SETTINGS)] * 3
+    assert msgs == ["unknown motor preset 'weak'; known: " + ", ".join(MOTOR_PRESETS)] * 3
+    assert DEVICE_SETTINGS is MOTOR_PRESETS and device_setting is motor_preset  # former names
     suite = load_suite("suite-v0")
     bad = dataclasses.replace(suite.entries[0], device="weak")
     kept, errors = check_entries(dataclasses.replace(suite, entries=(bad,)))

@@ -261,7 +261,7 @@ def add_train_parser(sub: argparse._SubParsersAction) -> None:
         help="agent name: letters, digits, - and _ (default <mode>-<pc>-<algo>-s<seed>)",
     )
     t.add_argument("--tensorboard", default=None, help="TensorBoard log directory")
-    t.add_argument("--device", default="equal", help="device setting of the training env")
+    t.add_argument("--device", default="equal", help="motor preset of the training env")
     t.add_argument(
         "--episode-seconds",
         type=arg_float(0.0, MAX_RECORDED_SECONDS, lo_open=True, unit="s"),
@@ -316,7 +316,7 @@ def add_train_parser(sub: argparse._SubParsersAction) -> None:
         help="comma-separated PCs",
     )
     e.add_argument(
-        "--device", default=None, help="device setting (default: the scenario's, or equal)"
+        "--device", default=None, help="motor preset (default: the scenario's, or equal)"
     )
     e.add_argument(
         "--duration",
