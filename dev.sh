@@ -6,6 +6,8 @@
 #                      pyproject.toml's dev extra; extra arguments go to pip-compile
 #                      (e.g. ./dev.sh lock --upgrade, ./dev.sh lock -P numpy)
 #   ./dev.sh goldens -> regenerate tests/goldens/*.json (after a change meant to move the numbers)
+#   ./dev.sh docs   -> the docs site with the API reference, built strictly into site/ (mkdocs.yml;
+#                      a warning fails it); extra arguments go to mkdocs build
 #   ./dev.sh <any haptic-gym arguments>
 # The venv holds exactly requirements/lock.txt (pip install -r, hash-checked) plus the project
 # itself (pip install --no-deps -e .); it is reinstalled when the lock or pyproject.toml changes.
@@ -52,5 +54,6 @@ case "$cmd" in
     main) shift || true; exec $VENV/bin/haptic-gym leaderboard "$@" ;;
     test) shift; exec $VENV/bin/python -m pytest "$@" ;;
     goldens) shift; exec $VENV/bin/python tests/golden_cases.py --write ;;
+    docs) shift; exec $VENV/bin/mkdocs build --strict "$@" ;;
     *) exec $VENV/bin/haptic-gym "$@" ;;
 esac

@@ -337,7 +337,8 @@ class HapticWallEnv(gym.Env):
         gravity_balanced: Device links gravity-compensated (default) or not.
         render_mode: ``None``, ``"rgb_array"`` (``mujoco.Renderer``, headless via EGL) or
             ``"human"`` (``mujoco.viewer``, needs a display).
-        width, height: Image size for ``"rgb_array"`` (pixels).
+        width: Image width for ``"rgb_array"`` (pixels).
+        height: Image height for ``"rgb_array"`` (pixels).
     """
 
     # "human" needs a display (mujoco.viewer/GLFW aborts the process without one), so it is

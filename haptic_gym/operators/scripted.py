@@ -21,7 +21,7 @@ class ApproachHold(ScriptedOperator):
         force: Nominal press (N) through the hand spring; the hold target sits
             ``force / hand_stiffness`` below the contact point. Drawn ±10 % per episode.
         approach_speed: Approach speed (m/s), drawn ±10 %.
-        **kw: :class:`ScriptedOperator` arguments.
+        **kw (Any): :class:`ScriptedOperator` arguments.
     """
 
     name = "approach-hold"
@@ -60,7 +60,7 @@ class SlideAnisotropic(ApproachHold):
         frequency: Slide frequency (Hz), drawn ±10 %.
         direction: Unit slide direction in the wall plane.
         settle: Hold time before sliding (s).
-        **kw: :class:`ApproachHold` arguments.
+        **kw (Any): :class:`ApproachHold` arguments.
     """
 
     name = "slide-anisotropic"
@@ -207,7 +207,7 @@ class PaperProtocol(ScriptedOperator):
         approach_speed: Approach speed (m/s), drawn ±10 %.
         bandwidth: Bandwidth of the person's force loop (Hz).
         delay: Latency of the person's force loop (s).
-        **kw: :class:`ScriptedOperator` arguments.
+        **kw (Any): :class:`ScriptedOperator` arguments.
 
     Raises:
         ValueError: For a zero slide direction or a negative duration, amplitude or speed.
