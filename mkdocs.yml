@@ -13,6 +13,7 @@ exclude_docs: |
 
 nav:
   - Home: index.md
+  - Results: results.md
   - Controllers: controllers.md
   - Environment: env.md
   - Leaderboard: leaderboard.md

@@ -227,8 +227,8 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _tables(args: argparse.Namespace) -> int:
-    """``haptic-gym tables``: the README's table blocks from their sources."""
-    from haptic_gym.tables import TABLES, update_readme
+    """``haptic-gym tables``: the results tables' blocks from their sources."""
+    from haptic_gym.tables import TABLES, update_tables
 
     if args.print:
         unknown = [n for n in args.names if n not in TABLES]
@@ -243,7 +243,8 @@ def _tables(args: argparse.Namespace) -> int:
             content = TABLES[name](not args.no_run)
             print(content if content is not None else f"{name}: source missing")
         return 0
-    for line in update_readme(args.readme, args.names or None, run=not args.no_run):
+    files = [args.file] if args.file else None
+    for line in update_tables(files, args.names or None, run=not args.no_run):
         print(line)
     return 0
 
@@ -333,10 +334,13 @@ def build_parser() -> argparse.ArgumentParser:
     add_leaderboard_parser(sub)
     t = sub.add_parser(
         "tables",
-        help="rewrite the README's tables from their sources (runs what is missing)",
+        help="rewrite the results tables (docs/results.md, README.md, docs/agents.md) from their"
+        " sources (runs what is missing)",
     )
     t.add_argument("names", nargs="*", help="tables to rewrite (default: every block)")
-    t.add_argument("--readme", default="README.md", help="the file (default README.md)")
+    t.add_argument(
+        "--file", help="rewrite this file's blocks only (default: each of haptic_gym.tables.FILES)"
+    )
     t.add_argument("--no-run", action="store_true", help="only use stored results")
     t.add_argument(
         "--print", action="store_true", help="print the named tables instead of rewriting"

@@ -1,12 +1,16 @@
-"""The README's tables, regenerated from the runs that make them (never copied by hand).
+"""The results tables, regenerated from the runs that make them (never copied by hand).
 
-Each table lives in ``README.md`` between two markers::
+Each table lives in a Markdown file between two markers::
 
     <!-- table:NAME -->
     ...
     <!-- /table:NAME -->
 
-and :func:`update_readme` replaces what is between them with the table made from its source:
+and :func:`update_tables` replaces what is between them with the table made from its source.
+The files are :data:`FILES`: ``docs/results.md``, the results page, holds every block but the
+agents' impulse and energy matrices; ``README.md`` repeats the headline ``leaderboard`` block;
+``docs/agents.md`` holds the four agent tables. A block is rewritten wherever it appears, so a
+table has one source and one command however many pages show it.
 
 =========================  ====================================================================
 name                       source
@@ -31,13 +35,14 @@ name                       source
 =========================  ====================================================================
 
 The agent tables read only the cards (no run): a row per shipped agent, a column per PC its
-card was scored against, the PC it was trained against in bold. ``--readme docs/agents.md``
-rewrites the same blocks there.
+card was scored against, the PC it was trained against in bold.
 
-``haptic-gym tables`` (``./dev.sh tables``) runs what is missing, reusing stored results (the
-leaderboard resumes; a convergence study is rerun only with ``--rerun``), then rewrites the
-blocks. A table whose source is missing and was not asked to run is left as it is, with a line
-on the console.
+``haptic-gym tables [NAME ...]`` (``./dev.sh tables``) runs what is missing, reusing stored
+results (the leaderboard resumes; a convergence study runs only when its folder has none), then
+rewrites the blocks in every file of :data:`FILES` that has them (``--file PATH``: that file
+only). A table whose source is missing and was not asked to run is left as it is, with a line
+on the console. The Z-width table of ``docs/results.md`` (``<!-- zwidth-table -->``) is not one
+of these: it was written from the sweep's report, ``docs/figures/zwidth_default.json``.
 """
 
 from __future__ import annotations
@@ -47,10 +52,13 @@ import re
 from collections.abc import Callable
 from pathlib import Path
 
-__all__ = ["TABLES", "replace_block", "update_readme"]
+__all__ = ["FILES", "TABLES", "replace_block", "update_tables"]
 
 #: Where the sources are kept (git-ignored), relative to the working directory.
 OUT = Path("haptic_gym_out")
+
+#: The files whose table blocks ``haptic-gym tables`` rewrites, relative to the repository.
+FILES = ("docs/results.md", "README.md", "docs/agents.md")
 
 
 def _haptic_gym(*args: str) -> None:
@@ -76,7 +84,7 @@ def replace_block(text: str, name: str, content: str) -> str:
     start, end = f"<!-- table:{name} -->", f"<!-- /table:{name} -->"
     pat = re.compile(re.escape(start) + r".*?" + re.escape(end), re.S)
     if len(pat.findall(text)) != 1:
-        raise ValueError(f"README has no single '{start}' ... '{end}' block")
+        raise ValueError(f"no single '{start}' ... '{end}' block")
     return pat.sub(lambda _m: f"{start}\n{content.strip()}\n{end}", text)
 
 
@@ -542,33 +550,51 @@ TABLES: dict[str, Callable[[bool], str | None]] = {
 }
 
 
-def update_readme(
-    readme: str | Path = "README.md", names: list[str] | None = None, run: bool = True
+def _blocks(text: str) -> list[str]:
+    return re.findall(r"<!-- table:([\w-]+) -->", text)
+
+
+def update_tables(
+    files: list[str | Path] | None = None, names: list[str] | None = None, run: bool = True
 ) -> list[str]:
-    """Rewrite the README's table blocks from their sources.
+    """Rewrite the table blocks of ``files`` from their sources.
+
+    Each table is made once and written into every file that has its block.
 
     Args:
-        readme: The README file.
-        names: Tables to rewrite (default: every block the README has).
+        files: The Markdown files (default :data:`FILES`, relative to the working directory).
+        names: Tables to rewrite (default: every block the files have).
         run: Run a missing source (else leave its block as it is).
 
     Returns:
-        One line per table: what was done.
+        One line per table: what was done, and where.
+
+    Raises:
+        ValueError: For an unknown table name, or a named table that no file has.
     """
-    path = Path(readme)
-    text = path.read_text(encoding="utf-8")
-    present = re.findall(r"<!-- table:([\w-]+) -->", text)
-    todo = names or [n for n in present if n in TABLES]
+    paths = [Path(f) for f in (files or FILES)]
+    texts = {p: p.read_text(encoding="utf-8") for p in paths}
+    present = {p: _blocks(t) for p, t in texts.items()}
+    found = list(dict.fromkeys(n for blocks in present.values() for n in blocks))
+    todo = names or [n for n in found if n in TABLES]
     unknown = [n for n in todo if n not in TABLES]
     if unknown:
         raise ValueError(f"unknown table(s) {', '.join(unknown)}; known: {', '.join(TABLES)}")
+    absent = [n for n in todo if n not in found]
+    if absent:
+        where = ", ".join(str(p) for p in paths)
+        raise ValueError(f"no block for table(s) {', '.join(absent)} in {where}")
     log = []
     for name in todo:
         content = TABLES[name](run)
+        where = ", ".join(str(p) for p in paths if name in present[p])
         if content is None:
-            log.append(f"{name}: source missing, left as it is")
+            log.append(f"{name}: source missing, left as it is ({where})")
             continue
-        text = replace_block(text, name, content)
-        log.append(f"{name}: rewritten")
-    path.write_text(text, encoding="utf-8")
+        for p in paths:
+            if name in present[p]:
+                texts[p] = replace_block(texts[p], name, content)
+        log.append(f"{name}: rewritten ({where})")
+    for p, t in texts.items():
+        p.write_text(t, encoding="utf-8")
     return log

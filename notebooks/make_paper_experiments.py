@@ -16,7 +16,7 @@ claims use the paper's *power* observer; the *displacement* observer is the "bey
 column. Each figure has the paper's rows, one column per PC: joint velocities, `f̂` against
 `f_cmd`, the dissipation along and orthogonal to `f̂`, the torque norm, each joint's torque
 against its own maximum, and the damping. Set `QUICK` (the test suite does) for short runs.
-Conclusions are in the README ("Paper claims"); `haptic-gym tables paper-claims --print`
+Conclusions are in docs/results.md ("Paper claims"); `haptic-gym tables paper-claims --print`
 prints the numbers.""",
     ),
     (

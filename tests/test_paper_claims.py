@@ -1,7 +1,7 @@
 """The paper's claims, on the active wall with fixed seeds, as this simulation shows them.
 
 Where the simulation disagrees with the paper the test asserts what we observe and says
-``DISAGREES WITH THE PAPER`` in its docstring; the README explains each (section "Paper
+``DISAGREES WITH THE PAPER`` in its docstring; docs/results.md explains each (section "Paper
 claims"). Nothing was tuned to make a claim hold.
 
 Which numbers are machine-independent: the claims are qualitative (a share above or at zero, a
@@ -120,7 +120,7 @@ def test_contact_compare_experiment_3():
 
 # --- The paper's protocols (issue 11): approach, enter, the experiment's motion, exit ---------
 # Claims run with the paper's power observer; each number here was also checked at RK4×4
-# (substeps=4): see the README's paper-claims section.
+# (substeps=4): see docs/results.md's paper-claims section.
 
 
 @cache
