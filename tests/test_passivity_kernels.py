@@ -338,9 +338,9 @@ def test_kernel_spec_refuses_plug_ins_and_subclasses():
     class Stiffer(PrioritizedBox):  # a plug-in built on a built-in: may change the arithmetic
         name = "stiffer"
 
-        def _k3(self, *args):
-            c0, c1, c2, d, a, ao = super()._k3(*args)
-            return 0.5 * c0, 0.5 * c1, 0.5 * c2, d, a, ao
+        def _kn(self, f, v, e, m):
+            c, d, a, ao = super()._kn(f, v, e, m)
+            return 0.5 * c, d, a, ao
 
     class Own(PassivityController):
         name = "own"
