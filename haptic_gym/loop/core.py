@@ -24,63 +24,7 @@ from haptic_gym.device.kinematics import fk_jac
 from haptic_gym.device.model import INTEGRATORS, DeltaDevice
 from haptic_gym.device.options import DeviceOptions, device_options
 from haptic_gym.device.slider import INERT_LIMIT_SHARE, LEVER, SLIDER_FORCE_MAX, SliderDevice
-from haptic_gym.loop.state import (
-    A_OVERFLOW,
-    ACC_SIZE,
-    C_ACT,
-    C_AMP,
-    C_AMP_A,
-    C_AMP_G,
-    C_BW,
-    C_CART,
-    C_DEV,
-    C_FILT,
-    C_GEO,
-    C_HOME,
-    C_IC,
-    C_IL,
-    C_INV_TS,
-    C_ISCALE,
-    C_ISTEP,
-    C_KIN,
-    C_KW,
-    C_LIM,
-    C_LP,
-    C_LSQ,
-    C_LT,
-    C_MASS,
-    C_MOVING,
-    C_NSUB,
-    C_PCLIM,
-    C_PULL,
-    C_RES,
-    C_TRACING,
-    C_TS,
-    C_TV,
-    C_UNI,
-    C_ZW,
-    CFG_SIZE,
-    DEV_DELTA,
-    DEV_SLIDER,
-    IO_ROWS,
-    S_ALPHA,
-    S_ALPHA_O,
-    S_E_AFTER,
-    S_ETRUE,
-    S_F,
-    S_IV,
-    S_K,
-    S_O,
-    S_P,
-    S_PEN,
-    S_TGT,
-    S_TICK,
-    S_TN,
-    S_XDOT,
-    S_XP,
-    ST_SIZE,
-    TK_SIZE,
-)
+from haptic_gym.loop import state as L
 from haptic_gym.loop.stats import RunStats
 from haptic_gym.loop.trace import EXCESS_TOL, PULL_TOL, TRACE_FIELDS, TraceBuffer
 from haptic_gym.passivity.kernels import OUT_SIZE, PARAMS_SIZE
@@ -222,18 +166,18 @@ class HapticLoop:
         self.pc = controller
         self.trace_buffer = TraceBuffer()
         dof1 = self.device.dof == 1
-        self.device_kind = DEV_SLIDER if dof1 else DEV_DELTA
+        self.device_kind = L.DEV_SLIDER if dof1 else L.DEV_DELTA
         dev = self.device
         if dof1:  # the slide on every padded axis (only axis 2 is read and driven)
             a, m = dev.qadr, dev.actuator_id
             self.idx = np.array([a, a, a, a, a, a, m, m, m], dtype=np.int64)
         else:
             self.idx = np.array([*dev.qadr_base, *dev.qadr_slide, 0, 1, 2], dtype=np.int64)
-        self.cfg = np.zeros(CFG_SIZE)
-        self.st = np.zeros(ST_SIZE)
-        self.tk = np.zeros(TK_SIZE)
-        self.io = np.zeros((IO_ROWS, 3))
-        self.acc = np.zeros(ACC_SIZE)
+        self.cfg = np.zeros(L.CFG_SIZE)
+        self.st = np.zeros(L.ST_SIZE)
+        self.tk = np.zeros(L.TK_SIZE)
+        self.io = np.zeros((L.IO_ROWS, 3))
+        self.acc = np.zeros(L.ACC_SIZE)
         self.out = np.zeros(OUT_SIZE)
         self.geo_params = np.zeros(PARAMS_SIZE)  # the driven tick's scratch for M⁻¹ and g
         self.configure()
@@ -253,43 +197,43 @@ class HapticLoop:
         dev.set_torque_range(self.actuators.limits)
         dev.set_wall_height(self.wall.height)
         dev.set_hand(self.hand)
-        slider = self.device_kind == DEV_SLIDER
+        slider = self.device_kind == L.DEV_SLIDER
         cfg = self.cfg
         if not slider:
-            cfg[C_KIN : C_KIN + 9] = dev.kin.consts
-            cfg[C_IC : C_IC + 7] = dev.cached_inertia_consts()
+            cfg[L.C_KIN : L.C_KIN + 9] = dev.kin.consts
+            cfg[L.C_IC : L.C_IC + 7] = dev.cached_inertia_consts()
         w = self.wall
-        cfg[C_ZW], cfg[C_KW], cfg[C_BW] = w.height, w.stiffness, w.signed_damping
-        cfg[C_UNI] = 1.0 if w.unilateral else 0.0
+        cfg[L.C_ZW], cfg[L.C_KW], cfg[L.C_BW] = w.height, w.stiffness, w.signed_damping
+        cfg[L.C_UNI] = 1.0 if w.unilateral else 0.0
         lims = self.actuators.limits
         for j in range(3):
-            cfg[C_LIM + j] = lims[j]
-            cfg[C_LT + j] = lims[j] * (1.0 + EXCESS_TOL)
-            cfg[C_IL + j] = 1.0 / lims[j]
-        cfg[C_PULL] = -PULL_TOL
+            cfg[L.C_LIM + j] = lims[j]
+            cfg[L.C_LT + j] = lims[j] * (1.0 + EXCESS_TOL)
+            cfg[L.C_IL + j] = 1.0 / lims[j]
+        cfg[L.C_PULL] = -PULL_TOL
         # the slider's joint and Cartesian ports are the same port (J = 1): it runs the joint one
-        cfg[C_CART] = 1.0 if self.port == "cartesian" and not slider else 0.0
+        cfg[L.C_CART] = 1.0 if self.port == "cartesian" and not slider else 0.0
         quantum = o.quantum or 0.0
-        cfg[C_RES] = quantum * LEVER if slider else quantum
+        cfg[L.C_RES] = quantum * LEVER if slider else quantum
         ts = self.ts
-        cfg[C_FILT] = 1.0 if o.velocity == "lowpass" else 0.0
-        cfg[C_LSQ] = 1.0 if o.velocity == "lsq" else 0.0
-        cfg[C_AMP] = 1.0 if o.amplifier_bandwidth is not None else 0.0
-        cfg[C_LP], cfg[C_AMP_A], cfg[C_AMP_G] = sensing_constants(o, ts)
-        cfg[C_TS], cfg[C_INV_TS], cfg[C_NSUB] = ts, 1.0 / ts, self.substeps
-        cfg[C_HOME : C_HOME + 3] = dev.home
-        cfg[C_ISCALE] = damper_scale(self)
-        cfg[C_ISTEP] = INERTIA_STEP
-        cfg[C_DEV] = self.device_kind
+        cfg[L.C_FILT] = 1.0 if o.velocity == "lowpass" else 0.0
+        cfg[L.C_LSQ] = 1.0 if o.velocity == "lsq" else 0.0
+        cfg[L.C_AMP] = 1.0 if o.amplifier_bandwidth is not None else 0.0
+        cfg[L.C_LP], cfg[L.C_AMP_A], cfg[L.C_AMP_G] = sensing_constants(o, ts)
+        cfg[L.C_TS], cfg[L.C_INV_TS], cfg[L.C_NSUB] = ts, 1.0 / ts, self.substeps
+        cfg[L.C_HOME : L.C_HOME + 3] = dev.home
+        cfg[L.C_ISCALE] = damper_scale(self)
+        cfg[L.C_ISTEP] = INERTIA_STEP
+        cfg[L.C_DEV] = self.device_kind
         if slider:  # the inert axes: no motor, and a PC limit of a share of the slide's
             inert = lims[2] * INERT_LIMIT_SHARE
-            cfg[C_PCLIM : C_PCLIM + 3] = (inert, inert, lims[2])
-            cfg[C_ACT : C_ACT + 3] = (0.0, 0.0, 1.0)
-            cfg[C_MASS] = dev.inertia()
+            cfg[L.C_PCLIM : L.C_PCLIM + 3] = (inert, inert, lims[2])
+            cfg[L.C_ACT : L.C_ACT + 3] = (0.0, 0.0, 1.0)
+            cfg[L.C_MASS] = dev.inertia()
         else:
-            cfg[C_PCLIM : C_PCLIM + 3] = lims
-            cfg[C_ACT : C_ACT + 3] = (1.0, 1.0, 1.0)
-        self.st[S_IV] = 0.0  # the damper inertia is computed again
+            cfg[L.C_PCLIM : L.C_PCLIM + 3] = lims
+            cfg[L.C_ACT : L.C_ACT + 3] = (1.0, 1.0, 1.0)
+        self.st[L.S_IV] = 0.0  # the damper inertia is computed again
         self._drop_pc_caches()
         self._warn_view = None
 
@@ -326,7 +270,7 @@ class HapticLoop:
         self._kspec = None
         self.pc_has_inertia = False
         self.cfg_geo = bool(getattr(self.pc, "uses_geometry", False))
-        self.cfg[C_GEO] = 1.0 if self.cfg_geo else 0.0
+        self.cfg[L.C_GEO] = 1.0 if self.cfg_geo else 0.0
 
     @property
     def physics(self) -> dict[str, object]:
@@ -360,7 +304,7 @@ class HapticLoop:
         tgt = p if target is None else tuple(float(v) for v in target)
         self.pc.reset()
         o = self.options
-        if self.device_kind == DEV_SLIDER:  # one axis, padded to the loop's three (axis 2)
+        if self.device_kind == L.DEV_SLIDER:  # one axis, padded to the loop's three (axis 2)
             zq = dev.assemble(p)
             res = None if o.quantum is None else o.quantum * LEVER
             ze = zq if res is None else round(zq / res) * res
@@ -374,11 +318,11 @@ class HapticLoop:
             x0 = (r[0], r[1], r[2])
         st = self.st
         st[:] = 0.0
-        st[S_P : S_P + 3] = q
-        st[S_O : S_O + 3] = qe
-        st[S_XP : S_XP + 3] = x0
-        st[S_TGT : S_TGT + 3] = tgt
-        st[S_PEN] = self.wall.height - x0[2]
+        st[L.S_P : L.S_P + 3] = q
+        st[L.S_O : L.S_O + 3] = qe
+        st[L.S_XP : L.S_XP + 3] = x0
+        st[L.S_TGT : L.S_TGT + 3] = tgt
+        st[L.S_PEN] = self.wall.height - x0[2]
         self.tk[:] = 0.0
         # least-squares window: the last ``velocity_window`` encoder samples (a device at rest)
         nw = o.velocity_window if o.velocity == "lsq" else 0
@@ -407,62 +351,62 @@ class HapticLoop:
     @property
     def encoder_angles(self) -> tuple[float, float, float]:
         """The actuated joint angles as the encoders last read them (rad; the slider: m)."""
-        return self._vec(S_O)
+        return self._vec(L.S_O)
 
     @property
     def tick(self) -> int:
         """Ticks run since :meth:`reset`."""
-        return int(self.st[S_TICK])
+        return int(self.st[L.S_TICK])
 
     @property
     def energy_true(self) -> float:
         """True port energy so far (J): ``-Σ τ_applied·Δq_true``."""
-        return float(self.st[S_ETRUE])
+        return float(self.st[L.S_ETRUE])
 
     @property
     def target(self) -> tuple[float, float, float]:
         """Hand target (m)."""
-        return self._vec(S_TGT)
+        return self._vec(L.S_TGT)
 
     @property
     def last_x(self) -> tuple[float, float, float]:
         """Handle position after the last run (m, FK of the encoders)."""
-        return self._vec(S_XP)
+        return self._vec(L.S_XP)
 
     @property
     def last_xdot(self) -> tuple[float, float, float]:
         """Handle velocity after the last run (m/s, ``J·q̇``)."""
-        return self._vec(S_XDOT)
+        return self._vec(L.S_XDOT)
 
     @property
     def last_force(self) -> tuple[float, float, float]:
         """Rendered force after the last run (N, ``J⁻ᵀ τ_applied``)."""
-        return self._vec(S_F)
+        return self._vec(L.S_F)
 
     @property
     def last_tau_cmd(self) -> tuple[float, float, float]:
         """The last tick's commanded torque (N·m)."""
-        return self._vec(S_K)
+        return self._vec(L.S_K)
 
     @property
     def last_penetration(self) -> float:
         """The last tick's penetration (m)."""
-        return float(self.st[S_PEN])
+        return float(self.st[L.S_PEN])
 
     @property
     def last_alpha(self) -> float:
         """The last tick's (high-priority) damping (port units)."""
-        return float(self.st[S_ALPHA])
+        return float(self.st[L.S_ALPHA])
 
     @property
     def last_alpha_o(self) -> float:
         """The last tick's low-priority damping (port units)."""
-        return float(self.st[S_ALPHA_O])
+        return float(self.st[L.S_ALPHA_O])
 
     @property
     def last_energy_after(self) -> float:
         """The observer's energy after the last tick's predicted dissipation (J)."""
-        return float(self.st[S_E_AFTER])
+        return float(self.st[L.S_E_AFTER])
 
     def set_target_velocity(self, v: tuple[float, float, float]) -> None:
         """Hand-target velocity (m/s) held until the next call; moves the target every tick
@@ -470,15 +414,15 @@ class HapticLoop:
         vx, vy, vz = (float(a) for a in v)
         self.target_velocity = (vx, vy, vz)
         self.device.set_hand_target_velocity(self.target_velocity, self.hand.damping)
-        if self.device_kind == DEV_SLIDER:
+        if self.device_kind == L.DEV_SLIDER:
             vx = vy = 0.0
-        self.cfg[C_TV : C_TV + 3] = (vx, vy, vz)
-        self.cfg[C_MOVING] = 1.0 if (vx != 0.0 or vy != 0.0 or vz != 0.0) else 0.0
+        self.cfg[L.C_TV : L.C_TV + 3] = (vx, vy, vz)
+        self.cfg[L.C_MOVING] = 1.0 if (vx != 0.0 or vy != 0.0 or vz != 0.0) else 0.0
 
     def set_target(self, target: tuple[float, float, float]) -> None:
         """Jump the hand target to ``target`` (m)."""
         t = tuple(float(a) for a in target)
-        self.st[S_TGT : S_TGT + 3] = t
+        self.st[L.S_TGT : L.S_TGT + 3] = t
         self.device.set_hand_target(t)
 
     # ------------------------------------------------------------------ trace
@@ -547,19 +491,19 @@ class HapticLoop:
             return self.last_stats
         compiled = self.tick_kind == "compiled"
         tb = self.trace_buffer
-        self.st[S_TN] = tb.n
-        self.acc[A_OVERFLOW] = 1.0 if tb.overflow else 0.0
-        self.cfg[C_TRACING] = 0.0 if tb.buf is None else 1.0
+        self.st[L.S_TN] = tb.n
+        self.acc[L.A_OVERFLOW] = 1.0 if tb.overflow else 0.0
+        self.cfg[L.C_TRACING] = 0.0 if tb.buf is None else 1.0
         if compiled:
             spec = self._kernel_spec()
             stats, diverged = run_compiled(self, n, spec)
         else:
             stats, diverged = run_driven(self, n)
-        tb.n = int(self.st[S_TN])
-        tb.overflow = bool(self.acc[A_OVERFLOW])
+        tb.n = int(self.st[L.S_TN])
+        tb.overflow = bool(self.acc[L.A_OVERFLOW])
         dev = self.device
         tgt = self.target
-        if self.device_kind == DEV_SLIDER:
+        if self.device_kind == L.DEV_SLIDER:
             tgt = (dev.home[0], dev.home[1], tgt[2])
         dev.data.mocap_pos[dev.mocap_target] = tgt
         return self._finish_run(stats, diverged)

@@ -40,115 +40,7 @@ import numba
 import numpy as np
 
 from haptic_gym.device import kinematics as _kin
-from haptic_gym.loop import state as _state
-from haptic_gym.loop.state import (
-    A_CONTACT,
-    A_DISS,
-    A_DONE,
-    A_EXCESS,
-    A_INERTIA,
-    A_INV,
-    A_MAXPEN,
-    A_SCALED,
-    A_VIOL,
-    C_ACT,
-    C_AMP,
-    C_AMP_A,
-    C_AMP_G,
-    C_BW,
-    C_CART,
-    C_DEV,
-    C_FILT,
-    C_GEO,
-    C_HOME,
-    C_IC,
-    C_IL,
-    C_INV_TS,
-    C_ISCALE,
-    C_ISTEP,
-    C_KIN,
-    C_KW,
-    C_LIM,
-    C_LP,
-    C_LSQ,
-    C_LT,
-    C_MASS,
-    C_MOVING,
-    C_PCLIM,
-    C_PULL,
-    C_RES,
-    C_TS,
-    C_TV,
-    C_UNI,
-    C_ZW,
-    DEV_SLIDER,
-    IO_DX,
-    IO_FHELD,
-    IO_FMAX,
-    IO_FREF,
-    IO_G,
-    IO_V,
-    K_A,
-    K_B,
-    K_CONTACT,
-    K_FZ,
-    K_I,
-    K_PEN,
-    K_PULL,
-    K_R,
-    K_S,
-    K_T,
-    K_X,
-    K_XD,
-    S_ALPHA,
-    S_ALPHA_O,
-    S_E_AFTER,
-    S_ETRUE,
-    S_F,
-    S_FH,
-    S_H,
-    S_HI,
-    S_IM,
-    S_IQ,
-    S_IV,
-    S_K,
-    S_O,
-    S_P,
-    S_PEN,
-    S_TGT,
-    S_TICK,
-    S_TN,
-    S_W,
-    S_XDOT,
-    S_XP,
-    S_Y,
-    T_ALPHA,
-    T_ALPHA_O,
-    T_CONTACT,
-    T_DISS,
-    T_EOBS,
-    T_EOBS_AFTER,
-    T_ETRUE,
-    T_FAPP,
-    T_FCMD,
-    T_FCMDC,
-    T_FMAX,
-    T_FREF,
-    T_FWALL,
-    T_PEN,
-    T_Q,
-    T_QDOT,
-    T_SCALE,
-    T_T,
-    T_TARGET,
-    T_TAUAPP,
-    T_TAUCMD,
-    T_TAUMAX,
-    T_TAUREF,
-    T_V,
-    T_X,
-    T_XDOT,
-)
+from haptic_gym.loop import state as L
 from haptic_gym.passivity import kernels as _pck
 
 __all__ = [
@@ -173,78 +65,101 @@ _stage = numba.njit(cache=True, inline="always")
 _njit = numba.njit(cache=True)
 
 
+@_stage
+def _kin_consts(cfg):
+    """The Delta's nine geometry constants (``DeltaKinematics.consts``) from ``cfg``."""
+    k = L.C_KIN
+    return (
+        cfg[k], cfg[k + 1], cfg[k + 2], cfg[k + 3], cfg[k + 4], cfg[k + 5], cfg[k + 6],
+        cfg[k + 7], cfg[k + 8],
+    )  # fmt: skip
+
+
+@_stage
+def _ab(tk):
+    """This tick's ``A`` (row-major) and ``b`` from ``tk``: ``J = A⁻¹ diag(b)``."""
+    k = L.K_A
+    return (
+        tk[k], tk[k + 1], tk[k + 2], tk[k + 3], tk[k + 4], tk[k + 5], tk[k + 6], tk[k + 7],
+        tk[k + 8], tk[k + 9], tk[k + 10], tk[k + 11],
+    )  # fmt: skip
+
+
+@_stage
+def _force(a00, a01, a02, a10, a11, a12, a20, a21, a22, b0, b1, b2, t0, t1, t2):
+    """``J⁻ᵀ τ = Aᵀ diag(1/b) τ``: the Cartesian force the joint torques ``τ`` render (N)."""
+    u0 = t0 / b0
+    u1 = t1 / b1
+    u2 = t2 / b2
+    return (
+        a00 * u0 + a10 * u1 + a20 * u2,
+        a01 * u0 + a11 * u1 + a21 * u2,
+        a02 * u0 + a12 * u1 + a22 * u2,
+    )
+
+
+@_stage
+def _jrow(i0, i1, i2, b0, b1, b2, w0, w1, w2):
+    """One row of ``J q̇ = A⁻¹ diag(b) q̇`` (m/s), from a row ``i`` of ``A⁻¹``."""
+    return (i0 * b0) * w0 + (i1 * b1) * w1 + (i2 * b2) * w2
+
+
 @_njit
 def begin_run(cfg, st, pc_params, acc):
     """Start a run: reset ``acc``; for a PC that reads the geometry, the damper inertia.
 
     The inertia a sampled damper is sized on (:func:`haptic_gym.loop.tick.damper_inertia`) is
-    recomputed when an encoder has moved ``cfg[C_ISTEP]`` since the last time (the Delta's
+    recomputed when an encoder has moved ``cfg[L.C_ISTEP]`` since the last time (the Delta's
     closed-form :func:`~haptic_gym.device.kinematics.joint_inertia`, or
     :func:`~haptic_gym.device.kinematics.cartesian_inertia` in the Cartesian port; the slider's
-    mass on the diagonal), scaled by the loop's known delay, kept in ``st[S_IQ:S_IM + 6]``, and
+    mass on the diagonal), scaled by the loop's known delay, kept in ``st[L.S_IQ:L.S_IM + 6]``, and
     its inverse (by cofactors, as ``PrioritizedActiveSet`` derives it) written into
     ``pc_params``'s ``M⁻¹`` slots.
     """
-    overflow = acc[_state.A_OVERFLOW]
+    overflow = acc[L.A_OVERFLOW]
     acc[:] = 0.0
-    acc[_state.A_OVERFLOW] = overflow
-    acc[A_MAXPEN] = -math.inf
-    if cfg[C_GEO] == 0.0:
+    acc[L.A_OVERFLOW] = overflow
+    acc[L.A_MAXPEN] = -math.inf
+    if cfg[L.C_GEO] == 0.0:
         return
-    o0 = st[S_O]
-    o1 = st[S_O + 1]
-    o2 = st[S_O + 2]
+    o0 = st[L.S_O]
+    o1 = st[L.S_O + 1]
+    o2 = st[L.S_O + 2]
     if (
-        st[S_IV] == 0.0
-        or max(abs(o0 - st[S_IQ]), abs(o1 - st[S_IQ + 1]), abs(o2 - st[S_IQ + 2])) >= cfg[C_ISTEP]
+        st[L.S_IV] == 0.0
+        or max(abs(o0 - st[L.S_IQ]), abs(o1 - st[L.S_IQ + 1]), abs(o2 - st[L.S_IQ + 2]))
+        >= cfg[L.C_ISTEP]
     ):
-        sc = cfg[C_ISCALE]
-        if cfg[C_DEV] == DEV_SLIDER:
-            m = cfg[C_MASS] * sc
+        sc = cfg[L.C_ISCALE]
+        if cfg[L.C_DEV] == L.DEV_SLIDER:
+            m = cfg[L.C_MASS] * sc
             for k in range(6):
-                st[S_IM + k] = 0.0
-            st[S_IM] = m
-            st[S_IM + 3] = m
-            st[S_IM + 5] = m
+                st[L.S_IM + k] = 0.0
+            st[L.S_IM] = m
+            st[L.S_IM + 3] = m
+            st[L.S_IM + 5] = m
         else:
-            consts = (
-                cfg[C_KIN],
-                cfg[C_KIN + 1],
-                cfg[C_KIN + 2],
-                cfg[C_KIN + 3],
-                cfg[C_KIN + 4],
-                cfg[C_KIN + 5],
-                cfg[C_KIN + 6],
-                cfg[C_KIN + 7],
-                cfg[C_KIN + 8],
-            )
-            inc = (
-                cfg[C_IC],
-                cfg[C_IC + 1],
-                cfg[C_IC + 2],
-                cfg[C_IC + 3],
-                cfg[C_IC + 4],
-                cfg[C_IC + 5],
-                cfg[C_IC + 6],
-            )
+            consts = _kin_consts(cfg)
+            k = L.C_IC
+            inc = (cfg[k], cfg[k + 1], cfg[k + 2], cfg[k + 3], cfg[k + 4], cfg[k + 5], cfg[k + 6])
             ri = _fk_jac(o0, o1, o2, consts)
             iq = _inv3(ri[3], ri[4], ri[5], ri[6], ri[7], ri[8], ri[9], ri[10], ri[11])
             mi = _joint_inertia(ri, iq, o0, o1, o2, consts, inc)
-            if cfg[C_CART] != 0.0:
+            if cfg[L.C_CART] != 0.0:
                 mi = _cartesian_inertia(ri, mi)
             for k in range(6):
-                st[S_IM + k] = mi[k] * sc
-        st[S_IQ] = o0
-        st[S_IQ + 1] = o1
-        st[S_IQ + 2] = o2
-        st[S_IV] = 1.0
-        acc[A_INERTIA] = 1.0
-    ma = st[S_IM]
-    mb = st[S_IM + 1]
-    mc = st[S_IM + 2]
-    md = st[S_IM + 3]
-    me = st[S_IM + 4]
-    mf = st[S_IM + 5]
+                st[L.S_IM + k] = mi[k] * sc
+        st[L.S_IQ] = o0
+        st[L.S_IQ + 1] = o1
+        st[L.S_IQ + 2] = o2
+        st[L.S_IV] = 1.0
+        acc[L.A_INERTIA] = 1.0
+    ma = st[L.S_IM]
+    mb = st[L.S_IM + 1]
+    mc = st[L.S_IM + 2]
+    md = st[L.S_IM + 3]
+    me = st[L.S_IM + 4]
+    mf = st[L.S_IM + 5]
     q00 = md * mf - me * me
     q01 = mc * me - mb * mf
     q02 = mb * me - mc * md
@@ -271,9 +186,9 @@ def sense(cfg, st, tk, qpos, idx, hist, lsq_c, io, acc):
     Returns:
         0, or a divergence code (:data:`~haptic_gym.loop.state.DIVERGED_REASONS`).
     """
-    slider = cfg[C_DEV] == DEV_SLIDER
-    cart = cfg[C_CART] != 0.0
-    tracing = cfg[_state.C_TRACING] != 0.0
+    slider = cfg[L.C_DEV] == L.DEV_SLIDER
+    cart = cfg[L.C_CART] != 0.0
+    tracing = cfg[L.C_TRACING] != 0.0
     # 1. encoders + true energy of the last tick
     if slider:
         t0 = 0.0
@@ -286,36 +201,36 @@ def sense(cfg, st, tk, qpos, idx, hist, lsq_c, io, acc):
     chk = t0 + t1 + t2
     if chk - chk != 0.0:
         return 1
-    st[S_ETRUE] -= (
-        st[S_H] * (t0 - st[S_P])
-        + st[S_H + 1] * (t1 - st[S_P + 1])
-        + st[S_H + 2] * (t2 - st[S_P + 2])
+    st[L.S_ETRUE] -= (
+        st[L.S_H] * (t0 - st[L.S_P])
+        + st[L.S_H + 1] * (t1 - st[L.S_P + 1])
+        + st[L.S_H + 2] * (t2 - st[L.S_P + 2])
     )
-    st[S_P] = t0
-    st[S_P + 1] = t1
-    st[S_P + 2] = t2
-    res_q = cfg[C_RES]
+    st[L.S_P] = t0
+    st[L.S_P + 1] = t1
+    st[L.S_P + 2] = t2
+    res_q = cfg[L.C_RES]
     if res_q != 0.0:
         # np.rint rounds half to even, as Python's round()
         t0 = np.rint(t0 / res_q) * res_q
         t1 = np.rint(t1 / res_q) * res_q
         t2 = np.rint(t2 / res_q) * res_q
     # 2. velocity
-    d0 = t0 - st[S_O]
-    d1 = t1 - st[S_O + 1]
-    d2 = t2 - st[S_O + 2]
-    st[S_O] = t0
-    st[S_O + 1] = t1
-    st[S_O + 2] = t2
-    inv_ts = cfg[C_INV_TS]
-    if cfg[C_FILT] != 0.0:
-        lp = cfg[C_LP]
-        w0 = lp * st[S_W] + (1.0 - lp) * d0 * inv_ts
-        w1 = lp * st[S_W + 1] + (1.0 - lp) * d1 * inv_ts
-        w2 = lp * st[S_W + 2] + (1.0 - lp) * d2 * inv_ts
-    elif cfg[C_LSQ] != 0.0:
+    d0 = t0 - st[L.S_O]
+    d1 = t1 - st[L.S_O + 1]
+    d2 = t2 - st[L.S_O + 2]
+    st[L.S_O] = t0
+    st[L.S_O + 1] = t1
+    st[L.S_O + 2] = t2
+    inv_ts = cfg[L.C_INV_TS]
+    if cfg[L.C_FILT] != 0.0:
+        lp = cfg[L.C_LP]
+        w0 = lp * st[L.S_W] + (1.0 - lp) * d0 * inv_ts
+        w1 = lp * st[L.S_W + 1] + (1.0 - lp) * d1 * inv_ts
+        w2 = lp * st[L.S_W + 2] + (1.0 - lp) * d2 * inv_ts
+    elif cfg[L.C_LSQ] != 0.0:
         nw = lsq_c.shape[0]
-        hi = int(st[S_HI])
+        hi = int(st[L.S_HI])
         hist[hi, 0] = t0
         hist[hi, 1] = t1
         hist[hi, 2] = t2
@@ -329,19 +244,19 @@ def sense(cfg, st, tk, qpos, idx, hist, lsq_c, io, acc):
             w1 += c * hist[j, 1]
             w2 += c * hist[j, 2]
             j = j - 1 if j else nw - 1
-        st[S_HI] = hi + 1 if hi + 1 < nw else 0
+        st[L.S_HI] = hi + 1 if hi + 1 < nw else 0
     else:
         w0 = d0 * inv_ts
         w1 = d1 * inv_ts
         w2 = d2 * inv_ts
-    st[S_W] = w0
-    st[S_W + 1] = w1
-    st[S_W + 2] = w2
+    st[L.S_W] = w0
+    st[L.S_W + 1] = w1
+    st[L.S_W + 2] = w2
     # 3. kinematics: A ṗ = diag(b) q̇, J = A⁻¹ diag(b)
     if slider:
-        x = cfg[C_HOME]
-        y = cfg[C_HOME + 1]
-        z = cfg[C_HOME + 2] + t2
+        x = cfg[L.C_HOME]
+        y = cfg[L.C_HOME + 1]
+        z = cfg[L.C_HOME + 2] + t2
         a00 = 1.0
         a01 = 0.0
         a02 = 0.0
@@ -355,17 +270,7 @@ def sense(cfg, st, tk, qpos, idx, hist, lsq_c, io, acc):
         b1 = 1.0
         b2 = 1.0
     else:
-        consts = (
-            cfg[C_KIN],
-            cfg[C_KIN + 1],
-            cfg[C_KIN + 2],
-            cfg[C_KIN + 3],
-            cfg[C_KIN + 4],
-            cfg[C_KIN + 5],
-            cfg[C_KIN + 6],
-            cfg[C_KIN + 7],
-            cfg[C_KIN + 8],
-        )
+        consts = _kin_consts(cfg)
         r = _fk_jac(t0, t1, t2, consts)
         x = r[0]
         if x != x:
@@ -384,29 +289,29 @@ def sense(cfg, st, tk, qpos, idx, hist, lsq_c, io, acc):
         b0 = r[12]
         b1 = r[13]
         b2 = r[14]
-    pen = cfg[C_ZW] - z
+    pen = cfg[L.C_ZW] - z
     contact = pen > 0.0
     if cart or tracing or contact:
         iv = _inv3(a00, a01, a02, a10, a11, a12, a20, a21, a22)
         for k in range(9):
-            tk[K_I + k] = iv[k]
+            tk[L.K_I + k] = iv[k]
         j20 = iv[6] * b0
         j21 = iv[7] * b1
         j22 = iv[8] * b2
-        tk[K_XD + 2] = j20 * w0 + j21 * w1 + j22 * w2
+        tk[L.K_XD + 2] = j20 * w0 + j21 * w1 + j22 * w2
     else:
-        j20 = tk[K_I + 6] * b0
-        j21 = tk[K_I + 7] * b1
-        j22 = tk[K_I + 8] * b2
-    zd = tk[K_XD + 2]
+        j20 = tk[L.K_I + 6] * b0
+        j21 = tk[L.K_I + 7] * b1
+        j22 = tk[L.K_I + 8] * b2
+    zd = tk[L.K_XD + 2]
     # 4. wall
     fz = 0.0
     if contact:
-        acc[A_CONTACT] += 1.0
-        if pen > acc[A_MAXPEN]:
-            acc[A_MAXPEN] = pen
-        fz = cfg[C_KW] * pen - cfg[C_BW] * zd
-        if cfg[C_UNI] != 0.0 and fz < 0.0:
+        acc[L.A_CONTACT] += 1.0
+        if pen > acc[L.A_MAXPEN]:
+            acc[L.A_MAXPEN] = pen
+        fz = cfg[L.C_KW] * pen - cfg[L.C_BW] * zd
+        if cfg[L.C_UNI] != 0.0 and fz < 0.0:
             fz = 0.0
     # 5./6. port mapping and feasible reference
     if fz != 0.0:
@@ -414,17 +319,17 @@ def sense(cfg, st, tk, qpos, idx, hist, lsq_c, io, acc):
         r1 = j21 * fz
         r2 = j22 * fz
         s = 1.0
-        a = abs(r0) * cfg[C_IL]
+        a = abs(r0) * cfg[L.C_IL]
         if a > 1.0:
             s = 1.0 / a
-        a = abs(r1) * cfg[C_IL + 1]
+        a = abs(r1) * cfg[L.C_IL + 1]
         if a * s > 1.0:
             s = 1.0 / a
-        a = abs(r2) * cfg[C_IL + 2]
+        a = abs(r2) * cfg[L.C_IL + 2]
         if a * s > 1.0:
             s = 1.0 / a
         if s < 1.0:
-            acc[A_SCALED] += 1.0
+            acc[L.A_SCALED] += 1.0
             r0 *= s
             r1 *= s
             r2 *= s
@@ -434,91 +339,82 @@ def sense(cfg, st, tk, qpos, idx, hist, lsq_c, io, acc):
         r2 = 0.0
         s = 1.0
     if cart:
-        i00 = tk[K_I]
-        i01 = tk[K_I + 1]
-        i02 = tk[K_I + 2]
-        i10 = tk[K_I + 3]
-        i11 = tk[K_I + 4]
-        i12 = tk[K_I + 5]
-        xd = (i00 * b0) * w0 + (i01 * b1) * w1 + (i02 * b2) * w2
-        yd = (i10 * b0) * w0 + (i11 * b1) * w1 + (i12 * b2) * w2
-        tk[K_XD] = xd
-        tk[K_XD + 1] = yd
-        io[IO_FREF, 0] = 0.0
-        io[IO_FREF, 1] = 0.0
-        io[IO_FREF, 2] = s * fz
-        io[IO_V, 0] = xd
-        io[IO_V, 1] = yd
-        io[IO_V, 2] = zd
-        u0 = abs(cfg[C_LIM] / b0)
-        u1 = abs(cfg[C_LIM + 1] / b1)
-        u2 = abs(cfg[C_LIM + 2] / b2)
-        io[IO_FMAX, 0] = abs(a00) * u0 + abs(a10) * u1 + abs(a20) * u2
-        io[IO_FMAX, 1] = abs(a01) * u0 + abs(a11) * u1 + abs(a21) * u2
-        io[IO_FMAX, 2] = abs(a02) * u0 + abs(a12) * u1 + abs(a22) * u2
-        io[IO_DX, 0] = x - st[S_XP]
-        io[IO_DX, 1] = y - st[S_XP + 1]
-        io[IO_DX, 2] = z - st[S_XP + 2]
-        io[IO_FHELD, 0] = st[S_FH]
-        io[IO_FHELD, 1] = st[S_FH + 1]
-        io[IO_FHELD, 2] = st[S_FH + 2]
+        i00 = tk[L.K_I]
+        i01 = tk[L.K_I + 1]
+        i02 = tk[L.K_I + 2]
+        i10 = tk[L.K_I + 3]
+        i11 = tk[L.K_I + 4]
+        i12 = tk[L.K_I + 5]
+        xd = _jrow(i00, i01, i02, b0, b1, b2, w0, w1, w2)
+        yd = _jrow(i10, i11, i12, b0, b1, b2, w0, w1, w2)
+        tk[L.K_XD] = xd
+        tk[L.K_XD + 1] = yd
+        io[L.IO_FREF, 0] = 0.0
+        io[L.IO_FREF, 1] = 0.0
+        io[L.IO_FREF, 2] = s * fz
+        io[L.IO_V, 0] = xd
+        io[L.IO_V, 1] = yd
+        io[L.IO_V, 2] = zd
+        u0 = abs(cfg[L.C_LIM] / b0)
+        u1 = abs(cfg[L.C_LIM + 1] / b1)
+        u2 = abs(cfg[L.C_LIM + 2] / b2)
+        io[L.IO_FMAX, 0] = abs(a00) * u0 + abs(a10) * u1 + abs(a20) * u2
+        io[L.IO_FMAX, 1] = abs(a01) * u0 + abs(a11) * u1 + abs(a21) * u2
+        io[L.IO_FMAX, 2] = abs(a02) * u0 + abs(a12) * u1 + abs(a22) * u2
+        io[L.IO_DX, 0] = x - st[L.S_XP]
+        io[L.IO_DX, 1] = y - st[L.S_XP + 1]
+        io[L.IO_DX, 2] = z - st[L.S_XP + 2]
+        io[L.IO_FHELD, 0] = st[L.S_FH]
+        io[L.IO_FHELD, 1] = st[L.S_FH + 1]
+        io[L.IO_FHELD, 2] = st[L.S_FH + 2]
     else:
-        io[IO_FREF, 0] = r0
-        io[IO_FREF, 1] = r1
-        io[IO_FREF, 2] = r2
-        io[IO_V, 0] = w0
-        io[IO_V, 1] = w1
-        io[IO_V, 2] = w2
-        io[IO_FMAX, 0] = cfg[C_PCLIM]
-        io[IO_FMAX, 1] = cfg[C_PCLIM + 1]
-        io[IO_FMAX, 2] = cfg[C_PCLIM + 2]
-        io[IO_DX, 0] = d0
-        io[IO_DX, 1] = d1
-        io[IO_DX, 2] = d2
-        io[IO_FHELD, 0] = st[S_H]
-        io[IO_FHELD, 1] = st[S_H + 1]
-        io[IO_FHELD, 2] = st[S_H + 2]
-    st[S_XP] = x
-    st[S_XP + 1] = y
-    st[S_XP + 2] = z
+        io[L.IO_FREF, 0] = r0
+        io[L.IO_FREF, 1] = r1
+        io[L.IO_FREF, 2] = r2
+        io[L.IO_V, 0] = w0
+        io[L.IO_V, 1] = w1
+        io[L.IO_V, 2] = w2
+        io[L.IO_FMAX, 0] = cfg[L.C_PCLIM]
+        io[L.IO_FMAX, 1] = cfg[L.C_PCLIM + 1]
+        io[L.IO_FMAX, 2] = cfg[L.C_PCLIM + 2]
+        io[L.IO_DX, 0] = d0
+        io[L.IO_DX, 1] = d1
+        io[L.IO_DX, 2] = d2
+        io[L.IO_FHELD, 0] = st[L.S_H]
+        io[L.IO_FHELD, 1] = st[L.S_H + 1]
+        io[L.IO_FHELD, 2] = st[L.S_H + 2]
+    st[L.S_XP] = x
+    st[L.S_XP + 1] = y
+    st[L.S_XP + 2] = z
     # the pull direction for a PC that reads the geometry: g = J⁻¹ f_wall, g·τ the Cartesian
     # force's component along the wall force (along the wall's normal while it renders
-    # nothing); in the Cartesian port and out of contact g = f_ref (K_PULL = 0)
-    if cfg[C_GEO] != 0.0:
+    # nothing); in the Cartesian port and out of contact g = f_ref (L.K_PULL = 0)
+    if cfg[L.C_GEO] != 0.0:
         if contact and not cart:
             gz = fz if fz != 0.0 else 1.0
-            io[IO_G, 0] = a02 / b0 * gz
-            io[IO_G, 1] = a12 / b1 * gz
-            io[IO_G, 2] = a22 / b2 * gz
-            tk[K_PULL] = 1.0
+            io[L.IO_G, 0] = a02 / b0 * gz
+            io[L.IO_G, 1] = a12 / b1 * gz
+            io[L.IO_G, 2] = a22 / b2 * gz
+            tk[L.K_PULL] = 1.0
         else:
-            tk[K_PULL] = 0.0
-    tk[K_T] = t0
-    tk[K_T + 1] = t1
-    tk[K_T + 2] = t2
-    tk[K_X] = x
-    tk[K_X + 1] = y
-    tk[K_X + 2] = z
-    tk[K_A] = a00
-    tk[K_A + 1] = a01
-    tk[K_A + 2] = a02
-    tk[K_A + 3] = a10
-    tk[K_A + 4] = a11
-    tk[K_A + 5] = a12
-    tk[K_A + 6] = a20
-    tk[K_A + 7] = a21
-    tk[K_A + 8] = a22
-    tk[K_B] = b0
-    tk[K_B + 1] = b1
-    tk[K_B + 2] = b2
-    tk[K_PEN] = pen
-    tk[K_CONTACT] = 1.0 if contact else 0.0
-    tk[K_FZ] = fz
-    tk[K_S] = s
-    tk[K_R] = r0
-    tk[K_R + 1] = r1
-    tk[K_R + 2] = r2
-    st[S_PEN] = pen
+            tk[L.K_PULL] = 0.0
+    tk[L.K_T] = t0
+    tk[L.K_T + 1] = t1
+    tk[L.K_T + 2] = t2
+    tk[L.K_X] = x
+    tk[L.K_X + 1] = y
+    tk[L.K_X + 2] = z
+    ab = (a00, a01, a02, a10, a11, a12, a20, a21, a22, b0, b1, b2)
+    for k in range(12):  # A then b (K_B = K_A + 9)
+        tk[L.K_A + k] = ab[k]
+    tk[L.K_PEN] = pen
+    tk[L.K_CONTACT] = 1.0 if contact else 0.0
+    tk[L.K_FZ] = fz
+    tk[L.K_S] = s
+    tk[L.K_R] = r0
+    tk[L.K_R + 1] = r1
+    tk[L.K_R + 2] = r2
+    st[L.S_PEN] = pen
     return 0
 
 
@@ -534,54 +430,43 @@ def actuate(cfg, st, tk, io, out, pend, buf, ctrl, spring, idx, acc):
         ctrl, spring: MuJoCo's ``data.ctrl`` and ``model.qpos_spring``.
         idx: int64 ``[3 joint addresses, 3 slides, 3 actuator ids]``.
     """
-    cart = cfg[C_CART] != 0.0
+    cart = cfg[L.C_CART] != 0.0
     c0 = out[0]
     c1 = out[1]
     c2 = out[2]
-    acc[A_DISS] += out[4]
-    st[S_ALPHA] = out[5]
-    st[S_ALPHA_O] = out[6]
-    st[S_E_AFTER] = out[3] + out[4]
-    a00 = tk[K_A]
-    a01 = tk[K_A + 1]
-    a02 = tk[K_A + 2]
-    a10 = tk[K_A + 3]
-    a11 = tk[K_A + 4]
-    a12 = tk[K_A + 5]
-    a20 = tk[K_A + 6]
-    a21 = tk[K_A + 7]
-    a22 = tk[K_A + 8]
-    b0 = tk[K_B]
-    b1 = tk[K_B + 1]
-    b2 = tk[K_B + 2]
+    acc[L.A_DISS] += out[4]
+    st[L.S_ALPHA] = out[5]
+    st[L.S_ALPHA_O] = out[6]
+    st[L.S_E_AFTER] = out[3] + out[4]
+    a00, a01, a02, a10, a11, a12, a20, a21, a22, b0, b1, b2 = _ab(tk)
     # 8. torque
     if cart:
-        i00 = tk[K_I]
-        i01 = tk[K_I + 1]
-        i02 = tk[K_I + 2]
-        i10 = tk[K_I + 3]
-        i11 = tk[K_I + 4]
-        i12 = tk[K_I + 5]
-        i20 = tk[K_I + 6]
-        i21 = tk[K_I + 7]
-        i22 = tk[K_I + 8]
+        i00 = tk[L.K_I]
+        i01 = tk[L.K_I + 1]
+        i02 = tk[L.K_I + 2]
+        i10 = tk[L.K_I + 3]
+        i11 = tk[L.K_I + 4]
+        i12 = tk[L.K_I + 5]
+        i20 = tk[L.K_I + 6]
+        i21 = tk[L.K_I + 7]
+        i22 = tk[L.K_I + 8]
         k0 = (i00 * c0 + i10 * c1 + i20 * c2) * b0
         k1 = (i01 * c0 + i11 * c1 + i21 * c2) * b1
         k2 = (i02 * c0 + i12 * c1 + i22 * c2) * b2
     else:
-        k0 = c0 if cfg[C_ACT] != 0.0 else 0.0
-        k1 = c1 if cfg[C_ACT + 1] != 0.0 else 0.0
-        k2 = c2 if cfg[C_ACT + 2] != 0.0 else 0.0
-    st[S_K] = k0
-    st[S_K + 1] = k1
-    st[S_K + 2] = k2
+        k0 = c0 if cfg[L.C_ACT] != 0.0 else 0.0
+        k1 = c1 if cfg[L.C_ACT + 1] != 0.0 else 0.0
+        k2 = c2 if cfg[L.C_ACT + 2] != 0.0 else 0.0
+    st[L.S_K] = k0
+    st[L.S_K + 1] = k1
+    st[L.S_K + 2] = k2
     # 9. saturation, delay, amplifier
-    lim0 = cfg[C_LIM]
-    lim1 = cfg[C_LIM + 1]
-    lim2 = cfg[C_LIM + 2]
-    il0 = cfg[C_IL]
-    il1 = cfg[C_IL + 1]
-    il2 = cfg[C_IL + 2]
+    lim0 = cfg[L.C_LIM]
+    lim1 = cfg[L.C_LIM + 1]
+    lim2 = cfg[L.C_LIM + 2]
+    il0 = cfg[L.C_IL]
+    il1 = cfg[L.C_IL + 1]
+    il2 = cfg[L.C_IL + 2]
     h0 = k0
     h1 = k1
     h2 = k2
@@ -589,203 +474,194 @@ def actuate(cfg, st, tk, io, out, pend, buf, ctrl, spring, idx, acc):
     over = False
     if h0 > lim0:
         excess += (h0 - lim0) * il0
-        over = over or h0 > cfg[C_LT]
+        over = over or h0 > cfg[L.C_LT]
         h0 = lim0
     elif h0 < -lim0:
         excess += (-lim0 - h0) * il0
-        over = over or h0 < -cfg[C_LT]
+        over = over or h0 < -cfg[L.C_LT]
         h0 = -lim0
     if h1 > lim1:
         excess += (h1 - lim1) * il1
-        over = over or h1 > cfg[C_LT + 1]
+        over = over or h1 > cfg[L.C_LT + 1]
         h1 = lim1
     elif h1 < -lim1:
         excess += (-lim1 - h1) * il1
-        over = over or h1 < -cfg[C_LT + 1]
+        over = over or h1 < -cfg[L.C_LT + 1]
         h1 = -lim1
     if h2 > lim2:
         excess += (h2 - lim2) * il2
-        over = over or h2 > cfg[C_LT + 2]
+        over = over or h2 > cfg[L.C_LT + 2]
         h2 = lim2
     elif h2 < -lim2:
         excess += (-lim2 - h2) * il2
-        over = over or h2 < -cfg[C_LT + 2]
+        over = over or h2 < -cfg[L.C_LT + 2]
         h2 = -lim2
-    acc[A_EXCESS] += excess
+    acc[L.A_EXCESS] += excess
     if over:
-        acc[A_VIOL] += 1.0
+        acc[L.A_VIOL] += 1.0
     nd = pend.shape[0]
     if nd:
-        pi_ = int(st[_state.S_PI])
+        pi_ = int(st[L.S_PI])
         u0 = pend[pi_, 0]
         u1 = pend[pi_, 1]
         u2 = pend[pi_, 2]
         pend[pi_, 0] = h0
         pend[pi_, 1] = h1
         pend[pi_, 2] = h2
-        st[_state.S_PI] = pi_ + 1 if pi_ + 1 < nd else 0
+        st[L.S_PI] = pi_ + 1 if pi_ + 1 < nd else 0
         h0 = u0
         h1 = u1
         h2 = u2
-    if cfg[C_AMP] != 0.0:
-        amp_a = cfg[C_AMP_A]
-        amp_g = cfg[C_AMP_G]
-        y0 = st[S_Y]
-        y1 = st[S_Y + 1]
-        y2 = st[S_Y + 2]
+    if cfg[L.C_AMP] != 0.0:
+        amp_a = cfg[L.C_AMP_A]
+        amp_g = cfg[L.C_AMP_G]
+        y0 = st[L.S_Y]
+        y1 = st[L.S_Y + 1]
+        y2 = st[L.S_Y + 2]
         u0 = h0
         u1 = h1
         u2 = h2
         h0 = u0 + (y0 - u0) * amp_g
         h1 = u1 + (y1 - u1) * amp_g
         h2 = u2 + (y2 - u2) * amp_g
-        st[S_Y] = u0 + (y0 - u0) * amp_a
-        st[S_Y + 1] = u1 + (y1 - u1) * amp_a
-        st[S_Y + 2] = u2 + (y2 - u2) * amp_a
-    st[S_H] = h0
-    st[S_H + 1] = h1
-    st[S_H + 2] = h2
-    contact = tk[K_CONTACT] != 0.0
-    if contact and (a02 * k0 / b0 + a12 * k1 / b1 + a22 * k2 / b2) < cfg[C_PULL]:
-        acc[A_INV] += 1.0  # the commanded force pulls into the wall
+        st[L.S_Y] = u0 + (y0 - u0) * amp_a
+        st[L.S_Y + 1] = u1 + (y1 - u1) * amp_a
+        st[L.S_Y + 2] = u2 + (y2 - u2) * amp_a
+    st[L.S_H] = h0
+    st[L.S_H + 1] = h1
+    st[L.S_H + 2] = h2
+    contact = tk[L.K_CONTACT] != 0.0
+    if contact and (a02 * k0 / b0 + a12 * k1 / b1 + a22 * k2 / b2) < cfg[L.C_PULL]:
+        acc[L.A_INV] += 1.0  # the commanded force pulls into the wall
     if cart:
-        u0 = h0 / b0
-        u1 = h1 / b1
-        u2 = h2 / b2
-        st[S_FH] = a00 * u0 + a10 * u1 + a20 * u2
-        st[S_FH + 1] = a01 * u0 + a11 * u1 + a21 * u2
-        st[S_FH + 2] = a02 * u0 + a12 * u1 + a22 * u2
+        st[L.S_FH], st[L.S_FH + 1], st[L.S_FH + 2] = _force(
+            a00, a01, a02, a10, a11, a12, a20, a21, a22, b0, b1, b2, h0, h1, h2
+        )
     # trace
     if buf.shape[0] > 0:
-        tn = int(st[S_TN])
+        tn = int(st[L.S_TN])
         if tn < buf.shape[0]:
-            w0 = st[S_W]
-            w1 = st[S_W + 1]
-            w2 = st[S_W + 2]
-            fz = tk[K_FZ]
-            s = tk[K_S]
+            w0 = st[L.S_W]
+            w1 = st[L.S_W + 1]
+            w2 = st[L.S_W + 2]
+            fz = tk[L.K_FZ]
+            s = tk[L.K_S]
             if cart:
-                xd = tk[K_XD]
-                yd = tk[K_XD + 1]
+                xd = tk[L.K_XD]
+                yd = tk[L.K_XD + 1]
             else:
-                xd = (tk[K_I] * b0) * w0 + (tk[K_I + 1] * b1) * w1 + (tk[K_I + 2] * b2) * w2
-                yd = (tk[K_I + 3] * b0) * w0 + (tk[K_I + 4] * b1) * w1 + (tk[K_I + 5] * b2) * w2
-            u0 = h0 / b0
-            u1 = h1 / b1
-            u2 = h2 / b2
-            v0 = k0 / b0
-            v1 = k1 / b1
-            v2 = k2 / b2
+                xd = _jrow(tk[L.K_I], tk[L.K_I + 1], tk[L.K_I + 2], b0, b1, b2, w0, w1, w2)
+                yd = _jrow(tk[L.K_I + 3], tk[L.K_I + 4], tk[L.K_I + 5], b0, b1, b2, w0, w1, w2)
             e_obs = out[3]
             ds = out[4]
             row = buf[tn]
-            row[T_T] = st[S_TICK] * cfg[C_TS]
-            row[T_Q] = tk[K_T]
-            row[T_Q + 1] = tk[K_T + 1]
-            row[T_Q + 2] = tk[K_T + 2]
-            row[T_QDOT] = w0
-            row[T_QDOT + 1] = w1
-            row[T_QDOT + 2] = w2
-            row[T_X] = tk[K_X]
-            row[T_X + 1] = tk[K_X + 1]
-            row[T_X + 2] = tk[K_X + 2]
-            row[T_XDOT] = xd
-            row[T_XDOT + 1] = yd
-            row[T_XDOT + 2] = tk[K_XD + 2]
-            row[T_PEN] = tk[K_PEN]
-            row[T_CONTACT] = 1.0 if contact else 0.0
-            row[T_FWALL] = 0.0
-            row[T_FWALL + 1] = 0.0
-            row[T_FWALL + 2] = fz
-            row[T_SCALE] = s
+            row[L.T_T] = st[L.S_TICK] * cfg[L.C_TS]
+            row[L.T_Q] = tk[L.K_T]
+            row[L.T_Q + 1] = tk[L.K_T + 1]
+            row[L.T_Q + 2] = tk[L.K_T + 2]
+            row[L.T_QDOT] = w0
+            row[L.T_QDOT + 1] = w1
+            row[L.T_QDOT + 2] = w2
+            row[L.T_X] = tk[L.K_X]
+            row[L.T_X + 1] = tk[L.K_X + 1]
+            row[L.T_X + 2] = tk[L.K_X + 2]
+            row[L.T_XDOT] = xd
+            row[L.T_XDOT + 1] = yd
+            row[L.T_XDOT + 2] = tk[L.K_XD + 2]
+            row[L.T_PEN] = tk[L.K_PEN]
+            row[L.T_CONTACT] = 1.0 if contact else 0.0
+            row[L.T_FWALL] = 0.0
+            row[L.T_FWALL + 1] = 0.0
+            row[L.T_FWALL + 2] = fz
+            row[L.T_SCALE] = s
             for k in range(3):
-                row[T_FREF + k] = io[IO_FREF, k]
-                row[T_V + k] = io[IO_V, k]
-                row[T_FMAX + k] = io[IO_FMAX, k]
-                row[T_TAUMAX + k] = cfg[C_LIM + k]
-            row[T_FCMD] = c0
-            row[T_FCMD + 1] = c1
-            row[T_FCMD + 2] = c2
+                row[L.T_FREF + k] = io[L.IO_FREF, k]
+                row[L.T_V + k] = io[L.IO_V, k]
+                row[L.T_FMAX + k] = io[L.IO_FMAX, k]
+                row[L.T_TAUMAX + k] = cfg[L.C_LIM + k]
+            row[L.T_FCMD] = c0
+            row[L.T_FCMD + 1] = c1
+            row[L.T_FCMD + 2] = c2
             if cart:
-                row[T_TAUREF] = s * fz * (tk[K_I + 6] * b0)
-                row[T_TAUREF + 1] = s * fz * (tk[K_I + 7] * b1)
-                row[T_TAUREF + 2] = s * fz * (tk[K_I + 8] * b2)
+                row[L.T_TAUREF] = s * fz * (tk[L.K_I + 6] * b0)
+                row[L.T_TAUREF + 1] = s * fz * (tk[L.K_I + 7] * b1)
+                row[L.T_TAUREF + 2] = s * fz * (tk[L.K_I + 8] * b2)
             else:
-                row[T_TAUREF] = tk[K_R]
-                row[T_TAUREF + 1] = tk[K_R + 1]
-                row[T_TAUREF + 2] = tk[K_R + 2]
-            row[T_TAUCMD] = k0
-            row[T_TAUCMD + 1] = k1
-            row[T_TAUCMD + 2] = k2
-            row[T_TAUAPP] = h0
-            row[T_TAUAPP + 1] = h1
-            row[T_TAUAPP + 2] = h2
-            row[T_FAPP] = a00 * u0 + a10 * u1 + a20 * u2
-            row[T_FAPP + 1] = a01 * u0 + a11 * u1 + a21 * u2
-            row[T_FAPP + 2] = a02 * u0 + a12 * u1 + a22 * u2
-            row[T_FCMDC] = a00 * v0 + a10 * v1 + a20 * v2
-            row[T_FCMDC + 1] = a01 * v0 + a11 * v1 + a21 * v2
-            row[T_FCMDC + 2] = a02 * v0 + a12 * v1 + a22 * v2
-            row[T_EOBS] = e_obs
-            row[T_EOBS_AFTER] = e_obs + ds
-            row[T_DISS] = ds
-            row[T_ALPHA] = out[5]
-            row[T_ALPHA_O] = out[6]
-            row[T_ETRUE] = st[S_ETRUE]
-            row[T_TARGET] = st[S_TGT]
-            row[T_TARGET + 1] = st[S_TGT + 1]
-            row[T_TARGET + 2] = st[S_TGT + 2]
-            st[S_TN] = tn + 1
+                row[L.T_TAUREF] = tk[L.K_R]
+                row[L.T_TAUREF + 1] = tk[L.K_R + 1]
+                row[L.T_TAUREF + 2] = tk[L.K_R + 2]
+            row[L.T_TAUCMD] = k0
+            row[L.T_TAUCMD + 1] = k1
+            row[L.T_TAUCMD + 2] = k2
+            row[L.T_TAUAPP] = h0
+            row[L.T_TAUAPP + 1] = h1
+            row[L.T_TAUAPP + 2] = h2
+            fa = _force(a00, a01, a02, a10, a11, a12, a20, a21, a22, b0, b1, b2, h0, h1, h2)
+            fc = _force(a00, a01, a02, a10, a11, a12, a20, a21, a22, b0, b1, b2, k0, k1, k2)
+            for k in range(3):
+                row[L.T_FAPP + k] = fa[k]
+                row[L.T_FCMDC + k] = fc[k]
+            row[L.T_EOBS] = e_obs
+            row[L.T_EOBS_AFTER] = e_obs + ds
+            row[L.T_DISS] = ds
+            row[L.T_ALPHA] = out[5]
+            row[L.T_ALPHA_O] = out[6]
+            row[L.T_ETRUE] = st[L.S_ETRUE]
+            row[L.T_TARGET] = st[L.S_TGT]
+            row[L.T_TARGET + 1] = st[L.S_TGT + 1]
+            row[L.T_TARGET + 2] = st[L.S_TGT + 2]
+            st[L.S_TN] = tn + 1
         else:
-            acc[_state.A_OVERFLOW] = 1.0
+            acc[L.A_OVERFLOW] = 1.0
     # 10. zero-order hold; the hand target moves
     ctrl[idx[6]] = h0
     ctrl[idx[7]] = h1
     ctrl[idx[8]] = h2
-    if cfg[C_MOVING] != 0.0:
-        ts = cfg[C_TS]
-        tx = st[S_TGT] + cfg[C_TV] * ts
-        ty = st[S_TGT + 1] + cfg[C_TV + 1] * ts
-        tz = st[S_TGT + 2] + cfg[C_TV + 2] * ts
-        st[S_TGT] = tx
-        st[S_TGT + 1] = ty
-        st[S_TGT + 2] = tz
-        spring[idx[3]] = tx - cfg[C_HOME]
-        spring[idx[4]] = ty - cfg[C_HOME + 1]
-        spring[idx[5]] = tz - cfg[C_HOME + 2]
-    st[S_TICK] += 1.0
-    acc[A_DONE] += 1.0
+    if cfg[L.C_MOVING] != 0.0:
+        ts = cfg[L.C_TS]
+        tx = st[L.S_TGT] + cfg[L.C_TV] * ts
+        ty = st[L.S_TGT + 1] + cfg[L.C_TV + 1] * ts
+        tz = st[L.S_TGT + 2] + cfg[L.C_TV + 2] * ts
+        st[L.S_TGT] = tx
+        st[L.S_TGT + 1] = ty
+        st[L.S_TGT + 2] = tz
+        spring[idx[3]] = tx - cfg[L.C_HOME]
+        spring[idx[4]] = ty - cfg[L.C_HOME + 1]
+        spring[idx[5]] = tz - cfg[L.C_HOME + 2]
+    st[L.S_TICK] += 1.0
+    acc[L.A_DONE] += 1.0
 
 
 @_njit
 def finish_run(cfg, st, tk, acc):
     """After a run that ended without divergence: what the operator perceives, the handle's
     velocity ``J·q̇`` and the rendered force ``J⁻ᵀ τ_applied`` at the last read."""
-    a00 = tk[K_A]
-    a01 = tk[K_A + 1]
-    a02 = tk[K_A + 2]
-    a10 = tk[K_A + 3]
-    a11 = tk[K_A + 4]
-    a12 = tk[K_A + 5]
-    a20 = tk[K_A + 6]
-    a21 = tk[K_A + 7]
-    a22 = tk[K_A + 8]
-    b0 = tk[K_B]
-    b1 = tk[K_B + 1]
-    b2 = tk[K_B + 2]
-    w0 = st[S_W]
-    w1 = st[S_W + 1]
-    w2 = st[S_W + 2]
+    a00, a01, a02, a10, a11, a12, a20, a21, a22, b0, b1, b2 = _ab(tk)
+    w0 = st[L.S_W]
+    w1 = st[L.S_W + 1]
+    w2 = st[L.S_W + 2]
     iv = _inv3(a00, a01, a02, a10, a11, a12, a20, a21, a22)
-    st[S_XDOT] = (iv[0] * b0) * w0 + (iv[1] * b1) * w1 + (iv[2] * b2) * w2
-    st[S_XDOT + 1] = (iv[3] * b0) * w0 + (iv[4] * b1) * w1 + (iv[5] * b2) * w2
-    st[S_XDOT + 2] = (iv[6] * b0) * w0 + (iv[7] * b1) * w1 + (iv[8] * b2) * w2
-    u0 = st[S_H] / b0
-    u1 = st[S_H + 1] / b1
-    u2 = st[S_H + 2] / b2
-    st[S_F] = a00 * u0 + a10 * u1 + a20 * u2
-    st[S_F + 1] = a01 * u0 + a11 * u1 + a21 * u2
-    st[S_F + 2] = a02 * u0 + a12 * u1 + a22 * u2
+    for r in range(3):
+        st[L.S_XDOT + r] = _jrow(iv[3 * r], iv[3 * r + 1], iv[3 * r + 2], b0, b1, b2, w0, w1, w2)
+    f = _force(
+        a00,
+        a01,
+        a02,
+        a10,
+        a11,
+        a12,
+        a20,
+        a21,
+        a22,
+        b0,
+        b1,
+        b2,
+        st[L.S_H],
+        st[L.S_H + 1],
+        st[L.S_H + 2],
+    )
+    for k in range(3):
+        st[L.S_F + k] = f[k]
 
 
 @_njit
@@ -797,24 +673,24 @@ def run_ticks(
     API (``step(m_addr, d_addr)``, ``mj_step`` through ctypes). Stops at a divergence, its code
     in ``acc[A_DIVERGED]``."""
     begin_run(cfg, st, pc_params, acc)
-    nsub = int(cfg[_state.C_NSUB])
-    geo = cfg[C_GEO] != 0.0
-    fref = io[IO_FREF]
-    vv = io[IO_V]
-    fmax = io[IO_FMAX]
-    dxa = io[IO_DX]
-    fheld = io[IO_FHELD]
+    nsub = int(cfg[L.C_NSUB])
+    geo = cfg[L.C_GEO] != 0.0
+    fref = io[L.IO_FREF]
+    vv = io[L.IO_V]
+    fmax = io[L.IO_FMAX]
+    dxa = io[L.IO_DX]
+    fheld = io[L.IO_FHELD]
     code = 0
     for _ in range(n):
         code = sense(cfg, st, tk, qpos, idx, hist, lsq_c, io, acc)
         if code != 0:
             break
         if geo:
-            if tk[K_PULL] != 0.0:
+            if tk[L.K_PULL] != 0.0:
                 pc_params[_P_PULL] = 1.0
-                pc_params[_P_G] = io[IO_G, 0]
-                pc_params[_P_G + 1] = io[IO_G, 1]
-                pc_params[_P_G + 2] = io[IO_G, 2]
+                pc_params[_P_G] = io[L.IO_G, 0]
+                pc_params[_P_G + 1] = io[L.IO_G, 1]
+                pc_params[_P_G + 2] = io[L.IO_G, 2]
             else:
                 pc_params[_P_PULL] = 0.0
         if _pc_step(pc_id, pc_params, pc_state, fref, vv, fmax, dxa, fheld, out) != 0:
@@ -823,13 +699,13 @@ def run_ticks(
         actuate(cfg, st, tk, io, out, pend, buf, ctrl, spring, idx, acc)
         for _s in range(nsub):
             step(m_addr, d_addr)
-    acc[_state.A_DIVERGED] = code
-    if acc[A_DONE] > 0.0 and code == 0:
+    acc[L.A_DIVERGED] = code
+    if acc[L.A_DONE] > 0.0 and code == 0:
         finish_run(cfg, st, tk, acc)
 
 
 #: The files whose code the stages compile in besides this one.
-_DEPENDENCIES = (_pck.__file__, _kin.__file__, _state.__file__)
+_DEPENDENCIES = (_pck.__file__, _kin.__file__, L.__file__)
 #: Name of the stamp file, next to the stages' numba cache, holding the dependencies' digest.
 DEPENDENCY_STAMP = "haptic_gym_loop_stages.deps"
 

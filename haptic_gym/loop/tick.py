@@ -27,27 +27,7 @@ import numpy as np
 
 from haptic_gym.device.kinematics import sym3
 from haptic_gym.loop import stages
-from haptic_gym.loop.state import (
-    A_CONTACT,
-    A_DISS,
-    A_DIVERGED,
-    A_DONE,
-    A_EXCESS,
-    A_INERTIA,
-    A_INV,
-    A_MAXPEN,
-    A_SCALED,
-    A_VIOL,
-    DIVERGED_REASONS,
-    IO_DX,
-    IO_FHELD,
-    IO_FMAX,
-    IO_FREF,
-    IO_G,
-    IO_V,
-    K_PULL,
-    S_IM,
-)
+from haptic_gym.loop import state as L
 from haptic_gym.loop.stats import RunStats
 
 __all__ = [
@@ -193,24 +173,24 @@ def _stats(acc: np.ndarray, ts: float) -> RunStats:
     """The run's :class:`RunStats` from its counters."""
     a = acc.tolist()
     return RunStats(
-        int(a[A_DONE]),
-        int(a[A_CONTACT]),
-        int(a[A_VIOL]),
-        a[A_EXCESS] * ts,
-        int(a[A_INV]),
-        a[A_DISS],
-        int(a[A_SCALED]),
-        a[A_MAXPEN],
+        int(a[L.A_DONE]),
+        int(a[L.A_CONTACT]),
+        int(a[L.A_VIOL]),
+        a[L.A_EXCESS] * ts,
+        int(a[L.A_INV]),
+        a[L.A_DISS],
+        int(a[L.A_SCALED]),
+        a[L.A_MAXPEN],
     )
 
 
 def _reason(loop: Any, code: int) -> str:
-    return DIVERGED_REASONS[loop.device_kind].get(code, "") if code else ""
+    return L.DIVERGED_REASONS[loop.device_kind].get(code, "") if code else ""
 
 
 def _new_inertia(loop: Any, pc: Any) -> None:
     """A run recomputed the damper inertia: the Python PC holds it too."""
-    m = sym3(loop.st[S_IM : S_IM + 6].tolist())
+    m = sym3(loop.st[L.S_IM : L.S_IM + 6].tolist())
     pc.set_geometry(None, m)
 
 
@@ -241,17 +221,17 @@ def run_compiled(
         pc_state, loop.out,
     )  # fmt: skip
     geo = loop.cfg_geo
-    if acc[A_INERTIA]:
+    if acc[L.A_INERTIA]:
         _new_inertia(loop, pc)
-    code = int(acc[A_DIVERGED])
-    if acc[A_DONE]:
+    code = int(acc[L.A_DIVERGED])
+    if acc[L.A_DONE]:
         kernels.write_back(pc, pc_state, loop.out, pc_params if geo else None)
     else:
         kernels.write_back(pc, pc_state)
     if code == 3:  # let the Python PC name the bad value
         io = loop.io
         try:
-            pc.step(io[IO_FREF], io[IO_V], io[IO_FMAX], io[IO_DX], io[IO_FHELD])
+            pc.step(io[L.IO_FREF], io[L.IO_V], io[L.IO_FMAX], io[L.IO_DX], io[L.IO_FHELD])
         except ValueError as exc:
             raise ValueError(str(exc)) from None
     return _stats(acc, loop.ts), _reason(loop, code)
@@ -277,14 +257,14 @@ def run_driven(loop: Any, n: int) -> tuple[RunStats, str]:
     sense, actuate, step = stages.sense, stages.actuate, mujoco.mj_step
     nsub = loop.substeps
     fref, vv, fmax, dxa, fheld, gvec = (
-        io[i] for i in (IO_FREF, IO_V, IO_FMAX, IO_DX, IO_FHELD, IO_G)
+        io[i] for i in (L.IO_FREF, L.IO_V, L.IO_FMAX, L.IO_DX, L.IO_FHELD, L.IO_G)
     )
     pc_step = pc.step
     isfinite = math.isfinite
     geo = loop.cfg_geo
     set_geo = pc.set_geometry if geo else None
     stages.begin_run(cfg, st, loop.geo_params, acc)
-    if geo and (acc[A_INERTIA] or not loop.pc_has_inertia):
+    if geo and (acc[L.A_INERTIA] or not loop.pc_has_inertia):
         _new_inertia(loop, pc)
         loop.pc_has_inertia = True
     diverged = ""
@@ -294,7 +274,7 @@ def run_driven(loop: Any, n: int) -> tuple[RunStats, str]:
         if code:
             break
         if geo:
-            set_geo(gvec if tk[K_PULL] != 0.0 else None)
+            set_geo(gvec if tk[L.K_PULL] != 0.0 else None)
         try:
             res = pc_step(fref, vv, fmax, dxa, fheld)
         except Exception as exc:  # a plug-in's bug: the episode fails, blamed on the PC
@@ -317,6 +297,6 @@ def run_driven(loop: Any, n: int) -> tuple[RunStats, str]:
         out[6] = res.alpha_o
         actuate(cfg, st, tk, io, out, pend, buf, ctrl, spring, idx, acc)
         step(model, data, nsub)
-    if acc[A_DONE] and not code and not diverged:
+    if acc[L.A_DONE] and not code and not diverged:
         stages.finish_run(cfg, st, tk, acc)
     return _stats(acc, loop.ts), diverged or _reason(loop, code)
