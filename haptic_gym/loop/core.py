@@ -84,6 +84,14 @@ PORTS = ("joint", "cartesian")
 TICKS = ("auto", "python", "compiled")
 
 
+def _slot(i: int, width: int, doc: str, kind: type = float) -> property:
+    """A read-only view of ``st[i]`` (``width`` 1 or 0: one number of type ``kind``; 3: a
+    tuple)."""
+    if width == 3:
+        return property(lambda self: tuple(self.st[i : i + 3].tolist()), doc=doc)
+    return property(lambda self: kind(self.st[i]), doc=doc)
+
+
 class HapticLoop:
     """The haptic device, its wall, the operator's hand and a PC, ticked at 5 kHz.
 
@@ -345,68 +353,19 @@ class HapticLoop:
             return q
         return tuple(round(a / res) * res for a in q)  # type: ignore[return-value]
 
-    def _vec(self, i: int) -> tuple[float, float, float]:
-        return tuple(self.st[i : i + 3].tolist())  # type: ignore[return-value]
-
-    @property
-    def encoder_angles(self) -> tuple[float, float, float]:
-        """The actuated joint angles as the encoders last read them (rad; the slider: m)."""
-        return self._vec(L.S_O)
-
-    @property
-    def tick(self) -> int:
-        """Ticks run since :meth:`reset`."""
-        return int(self.st[L.S_TICK])
-
-    @property
-    def energy_true(self) -> float:
-        """True port energy so far (J): ``-Σ τ_applied·Δq_true``."""
-        return float(self.st[L.S_ETRUE])
-
-    @property
-    def target(self) -> tuple[float, float, float]:
-        """Hand target (m)."""
-        return self._vec(L.S_TGT)
-
-    @property
-    def last_x(self) -> tuple[float, float, float]:
-        """Handle position after the last run (m, FK of the encoders)."""
-        return self._vec(L.S_XP)
-
-    @property
-    def last_xdot(self) -> tuple[float, float, float]:
-        """Handle velocity after the last run (m/s, ``J·q̇``)."""
-        return self._vec(L.S_XDOT)
-
-    @property
-    def last_force(self) -> tuple[float, float, float]:
-        """Rendered force after the last run (N, ``J⁻ᵀ τ_applied``)."""
-        return self._vec(L.S_F)
-
-    @property
-    def last_tau_cmd(self) -> tuple[float, float, float]:
-        """The last tick's commanded torque (N·m)."""
-        return self._vec(L.S_K)
-
-    @property
-    def last_penetration(self) -> float:
-        """The last tick's penetration (m)."""
-        return float(self.st[L.S_PEN])
-
-    @property
-    def last_alpha(self) -> float:
-        """The last tick's (high-priority) damping (port units)."""
-        return float(self.st[L.S_ALPHA])
-
-    @property
-    def last_alpha_o(self) -> float:
-        """The last tick's low-priority damping (port units)."""
-        return float(self.st[L.S_ALPHA_O])
-
-    @property
-    def last_energy_after(self) -> float:
-        """The observer's energy after the last tick's predicted dissipation (J)."""
-        return float(self.st[L.S_E_AFTER])
+    # what the loop publishes: named views onto st (read-only; the stages write st)
+    encoder_angles = _slot(L.S_O, 3, "The actuated joint angles the encoders last read (rad; m).")
+    tick = _slot(L.S_TICK, 0, "Ticks run since :meth:`reset`.", int)
+    energy_true = _slot(L.S_ETRUE, 1, "True port energy so far (J): ``-Σ τ_applied·Δq_true``.")
+    target = _slot(L.S_TGT, 3, "Hand target (m).")
+    last_x = _slot(L.S_XP, 3, "Handle position after the last run (m, FK of the encoders).")
+    last_xdot = _slot(L.S_XDOT, 3, "Handle velocity after the last run (m/s, ``J·q̇``).")
+    last_force = _slot(L.S_F, 3, "Rendered force after the last run (N, ``J⁻ᵀ τ_applied``).")
+    last_tau_cmd = _slot(L.S_K, 3, "The last tick's commanded torque (N·m).")
+    last_penetration = _slot(L.S_PEN, 1, "The last tick's penetration (m).")
+    last_alpha = _slot(L.S_ALPHA, 1, "The last tick's (high-priority) damping (port units).")
+    last_alpha_o = _slot(L.S_ALPHA_O, 1, "The last tick's low-priority damping (port units).")
+    last_energy_after = _slot(L.S_E_AFTER, 1, "The observer's energy after the last tick (J).")
 
     def set_target_velocity(self, v: tuple[float, float, float]) -> None:
         """Hand-target velocity (m/s) held until the next call; moves the target every tick
