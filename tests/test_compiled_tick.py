@@ -96,14 +96,15 @@ def assert_same_loops(lp, lc) -> None:
         np.testing.assert_allclose(lc.pc._inertia, lp.pc._inertia, rtol=1e-12)
 
 
-@pytest.mark.parametrize("device", ["delta", "slider"])
+#: (device, port): the slider's two ports are one (J = 1), so it runs the joint one only.
+DEVICE_PORTS = [("delta", "joint"), ("delta", "cartesian"), ("slider", "joint")]
+
+
+@pytest.mark.parametrize(("device", "port"), DEVICE_PORTS)
 @pytest.mark.parametrize("sensing", [None, "realistic"])
-@pytest.mark.parametrize("port", ["joint", "cartesian"])
 @pytest.mark.parametrize("observer", ["displacement", "power"])
 @pytest.mark.parametrize("name", CASES)
 def test_compiled_equals_driven(name: str, observer: str, port: str, sensing, device) -> None:
-    if device == "slider" and port == "cartesian":
-        pytest.skip("the slider's two ports are one (J = 1): covered by the joint port")
     assert kernels.kernel_spec(make(name)) is not None  # every built-in PC has a kernel form
     lp, a, sa = episode("python", name, port, sensing, observer=observer, device=device)
     lc, b, sb = episode("compiled", name, port, sensing, observer=observer, device=device)

@@ -27,7 +27,7 @@ from haptic_gym.passivity import kernels as K
 
 needs_numba = pytest.mark.skipif(
     not K.AVAILABLE,
-    reason="numba is not installed (pip install haptic-gym[fast]): no compiled kernels to test",
+    reason="numba is not installed (a dependency of haptic-gym): no compiled kernels to test",
 )
 
 REL = 1e-12

@@ -37,7 +37,7 @@ Layouts (all float64, C-contiguous):
 * ``out`` (length :data:`OUT_SIZE`): ``[f_cmd_0, f_cmd_1, f_cmd_2, energy, dissipated, alpha,
   alpha_o]``, the fields of :class:`~haptic_gym.passivity.Dissipation`.
 
-numba is optional (``pip install haptic-gym[fast]``). Without it this module still imports and
+numba is a dependency of the simulator, optional for this package alone. Without it this module imports and
 :func:`kernel_spec`/:func:`write_back` work, the kernels run as plain (slow) Python, and
 :data:`AVAILABLE` is ``False``: a loop should then run its Python tick.
 
