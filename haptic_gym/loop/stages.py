@@ -99,6 +99,17 @@ def _force(a00, a01, a02, a10, a11, a12, a20, a21, a22, b0, b1, b2, t0, t1, t2):
 
 
 @_stage
+def _saturate(h, lim, il, lt):
+    """``clip(h, ±lim)``, its excess as a share of the limit (``excess/lim``, 0 inside), and
+    whether it is a violation (beyond ``lt = lim·(1 + EXCESS_TOL)``, past rounding)."""
+    if h > lim:
+        return lim, (h - lim) * il, h > lt
+    if h < -lim:
+        return -lim, (-lim - h) * il, h < -lt
+    return h, 0.0, False
+
+
+@_stage
 def _jrow(i0, i1, i2, b0, b1, b2, w0, w1, w2):
     """One row of ``J q̇ = A⁻¹ diag(b) q̇`` (m/s), from a row ``i`` of ``A⁻¹``."""
     return (i0 * b0) * w0 + (i1 * b1) * w1 + (i2 * b2) * w2
@@ -467,35 +478,11 @@ def actuate(cfg, st, tk, io, out, pend, buf, ctrl, spring, idx, acc):
     il0 = cfg[L.C_IL]
     il1 = cfg[L.C_IL + 1]
     il2 = cfg[L.C_IL + 2]
-    h0 = k0
-    h1 = k1
-    h2 = k2
-    excess = 0.0
-    over = False
-    if h0 > lim0:
-        excess += (h0 - lim0) * il0
-        over = over or h0 > cfg[L.C_LT]
-        h0 = lim0
-    elif h0 < -lim0:
-        excess += (-lim0 - h0) * il0
-        over = over or h0 < -cfg[L.C_LT]
-        h0 = -lim0
-    if h1 > lim1:
-        excess += (h1 - lim1) * il1
-        over = over or h1 > cfg[L.C_LT + 1]
-        h1 = lim1
-    elif h1 < -lim1:
-        excess += (-lim1 - h1) * il1
-        over = over or h1 < -cfg[L.C_LT + 1]
-        h1 = -lim1
-    if h2 > lim2:
-        excess += (h2 - lim2) * il2
-        over = over or h2 > cfg[L.C_LT + 2]
-        h2 = lim2
-    elif h2 < -lim2:
-        excess += (-lim2 - h2) * il2
-        over = over or h2 < -cfg[L.C_LT + 2]
-        h2 = -lim2
+    h0, e0, o0 = _saturate(k0, lim0, il0, cfg[L.C_LT])
+    h1, e1, o1 = _saturate(k1, lim1, il1, cfg[L.C_LT + 1])
+    h2, e2, o2 = _saturate(k2, lim2, il2, cfg[L.C_LT + 2])
+    excess = e0 + e1 + e2
+    over = o0 or o1 or o2
     acc[L.A_EXCESS] += excess
     if over:
         acc[L.A_VIOL] += 1.0
