@@ -66,23 +66,17 @@ _njit = numba.njit(cache=True)
 
 
 @_stage
-def _kin_consts(cfg):
-    """The Delta's nine geometry constants (``DeltaKinematics.consts``) from ``cfg``."""
-    k = L.C_KIN
-    return (
-        cfg[k], cfg[k + 1], cfg[k + 2], cfg[k + 3], cfg[k + 4], cfg[k + 5], cfg[k + 6],
-        cfg[k + 7], cfg[k + 8],
-    )  # fmt: skip
+def _nine(a, k):
+    """``a[k : k + 9]`` as a tuple: the Delta's constants in ``cfg``, ``A`` or ``A⁻¹`` in ``tk``."""
+    return (a[k], a[k + 1], a[k + 2], a[k + 3], a[k + 4], a[k + 5], a[k + 6], a[k + 7], a[k + 8])
 
 
 @_stage
-def _ab(tk):
-    """This tick's ``A`` (row-major) and ``b`` from ``tk``: ``J = A⁻¹ diag(b)``."""
-    k = L.K_A
-    return (
-        tk[k], tk[k + 1], tk[k + 2], tk[k + 3], tk[k + 4], tk[k + 5], tk[k + 6], tk[k + 7],
-        tk[k + 8], tk[k + 9], tk[k + 10], tk[k + 11],
-    )  # fmt: skip
+def _put3(io, r, a, b, c):
+    """Row ``r`` of ``io`` (one of the PC's 3-vector inputs) set to ``(a, b, c)``."""
+    io[r, 0] = a
+    io[r, 1] = b
+    io[r, 2] = c
 
 
 @_stage
@@ -150,7 +144,7 @@ def begin_run(cfg, st, pc_params, acc):
             st[L.S_IM + 3] = m
             st[L.S_IM + 5] = m
         else:
-            consts = _kin_consts(cfg)
+            consts = _nine(cfg, L.C_KIN)
             k = L.C_IC
             inc = (cfg[k], cfg[k + 1], cfg[k + 2], cfg[k + 3], cfg[k + 4], cfg[k + 5], cfg[k + 6])
             ri = _fk_jac(o0, o1, o2, consts)
@@ -281,7 +275,7 @@ def sense(cfg, st, tk, qpos, idx, hist, lsq_c, io, acc):
         b1 = 1.0
         b2 = 1.0
     else:
-        consts = _kin_consts(cfg)
+        consts = _nine(cfg, L.C_KIN)
         r = _fk_jac(t0, t1, t2, consts)
         x = r[0]
         if x != x:
@@ -350,50 +344,31 @@ def sense(cfg, st, tk, qpos, idx, hist, lsq_c, io, acc):
         r2 = 0.0
         s = 1.0
     if cart:
-        i00 = tk[L.K_I]
-        i01 = tk[L.K_I + 1]
-        i02 = tk[L.K_I + 2]
-        i10 = tk[L.K_I + 3]
-        i11 = tk[L.K_I + 4]
-        i12 = tk[L.K_I + 5]
-        xd = _jrow(i00, i01, i02, b0, b1, b2, w0, w1, w2)
-        yd = _jrow(i10, i11, i12, b0, b1, b2, w0, w1, w2)
+        k = L.K_I
+        xd = _jrow(tk[k], tk[k + 1], tk[k + 2], b0, b1, b2, w0, w1, w2)
+        yd = _jrow(tk[k + 3], tk[k + 4], tk[k + 5], b0, b1, b2, w0, w1, w2)
         tk[L.K_XD] = xd
         tk[L.K_XD + 1] = yd
-        io[L.IO_FREF, 0] = 0.0
-        io[L.IO_FREF, 1] = 0.0
-        io[L.IO_FREF, 2] = s * fz
-        io[L.IO_V, 0] = xd
-        io[L.IO_V, 1] = yd
-        io[L.IO_V, 2] = zd
+        _put3(io, L.IO_FREF, 0.0, 0.0, s * fz)
+        _put3(io, L.IO_V, xd, yd, zd)
         u0 = abs(cfg[L.C_LIM] / b0)
         u1 = abs(cfg[L.C_LIM + 1] / b1)
         u2 = abs(cfg[L.C_LIM + 2] / b2)
-        io[L.IO_FMAX, 0] = abs(a00) * u0 + abs(a10) * u1 + abs(a20) * u2
-        io[L.IO_FMAX, 1] = abs(a01) * u0 + abs(a11) * u1 + abs(a21) * u2
-        io[L.IO_FMAX, 2] = abs(a02) * u0 + abs(a12) * u1 + abs(a22) * u2
-        io[L.IO_DX, 0] = x - st[L.S_XP]
-        io[L.IO_DX, 1] = y - st[L.S_XP + 1]
-        io[L.IO_DX, 2] = z - st[L.S_XP + 2]
-        io[L.IO_FHELD, 0] = st[L.S_FH]
-        io[L.IO_FHELD, 1] = st[L.S_FH + 1]
-        io[L.IO_FHELD, 2] = st[L.S_FH + 2]
+        _put3(
+            io,
+            L.IO_FMAX,
+            abs(a00) * u0 + abs(a10) * u1 + abs(a20) * u2,
+            abs(a01) * u0 + abs(a11) * u1 + abs(a21) * u2,
+            abs(a02) * u0 + abs(a12) * u1 + abs(a22) * u2,
+        )
+        _put3(io, L.IO_DX, x - st[L.S_XP], y - st[L.S_XP + 1], z - st[L.S_XP + 2])
+        _put3(io, L.IO_FHELD, st[L.S_FH], st[L.S_FH + 1], st[L.S_FH + 2])
     else:
-        io[L.IO_FREF, 0] = r0
-        io[L.IO_FREF, 1] = r1
-        io[L.IO_FREF, 2] = r2
-        io[L.IO_V, 0] = w0
-        io[L.IO_V, 1] = w1
-        io[L.IO_V, 2] = w2
-        io[L.IO_FMAX, 0] = cfg[L.C_PCLIM]
-        io[L.IO_FMAX, 1] = cfg[L.C_PCLIM + 1]
-        io[L.IO_FMAX, 2] = cfg[L.C_PCLIM + 2]
-        io[L.IO_DX, 0] = d0
-        io[L.IO_DX, 1] = d1
-        io[L.IO_DX, 2] = d2
-        io[L.IO_FHELD, 0] = st[L.S_H]
-        io[L.IO_FHELD, 1] = st[L.S_H + 1]
-        io[L.IO_FHELD, 2] = st[L.S_H + 2]
+        _put3(io, L.IO_FREF, r0, r1, r2)
+        _put3(io, L.IO_V, w0, w1, w2)
+        _put3(io, L.IO_FMAX, cfg[L.C_PCLIM], cfg[L.C_PCLIM + 1], cfg[L.C_PCLIM + 2])
+        _put3(io, L.IO_DX, d0, d1, d2)
+        _put3(io, L.IO_FHELD, st[L.S_H], st[L.S_H + 1], st[L.S_H + 2])
     st[L.S_XP] = x
     st[L.S_XP + 1] = y
     st[L.S_XP + 2] = z
@@ -403,9 +378,7 @@ def sense(cfg, st, tk, qpos, idx, hist, lsq_c, io, acc):
     if cfg[L.C_GEO] != 0.0:
         if contact and not cart:
             gz = fz if fz != 0.0 else 1.0
-            io[L.IO_G, 0] = a02 / b0 * gz
-            io[L.IO_G, 1] = a12 / b1 * gz
-            io[L.IO_G, 2] = a22 / b2 * gz
+            _put3(io, L.IO_G, a02 / b0 * gz, a12 / b1 * gz, a22 / b2 * gz)
             tk[L.K_PULL] = 1.0
         else:
             tk[L.K_PULL] = 0.0
@@ -449,18 +422,11 @@ def actuate(cfg, st, tk, io, out, pend, buf, ctrl, spring, idx, acc):
     st[L.S_ALPHA] = out[5]
     st[L.S_ALPHA_O] = out[6]
     st[L.S_E_AFTER] = out[3] + out[4]
-    a00, a01, a02, a10, a11, a12, a20, a21, a22, b0, b1, b2 = _ab(tk)
+    a00, a01, a02, a10, a11, a12, a20, a21, a22 = _nine(tk, L.K_A)
+    b0, b1, b2 = tk[L.K_B], tk[L.K_B + 1], tk[L.K_B + 2]
     # 8. torque
-    if cart:
-        i00 = tk[L.K_I]
-        i01 = tk[L.K_I + 1]
-        i02 = tk[L.K_I + 2]
-        i10 = tk[L.K_I + 3]
-        i11 = tk[L.K_I + 4]
-        i12 = tk[L.K_I + 5]
-        i20 = tk[L.K_I + 6]
-        i21 = tk[L.K_I + 7]
-        i22 = tk[L.K_I + 8]
+    if cart:  # Jᵀ f = diag(b) A⁻ᵀ f
+        i00, i01, i02, i10, i11, i12, i20, i21, i22 = _nine(tk, L.K_I)
         k0 = (i00 * c0 + i10 * c1 + i20 * c2) * b0
         k1 = (i01 * c0 + i11 * c1 + i21 * c2) * b1
         k2 = (i02 * c0 + i12 * c1 + i22 * c2) * b2
@@ -623,7 +589,8 @@ def actuate(cfg, st, tk, io, out, pend, buf, ctrl, spring, idx, acc):
 def finish_run(cfg, st, tk, acc):
     """After a run that ended without divergence: what the operator perceives, the handle's
     velocity ``J·q̇`` and the rendered force ``J⁻ᵀ τ_applied`` at the last read."""
-    a00, a01, a02, a10, a11, a12, a20, a21, a22, b0, b1, b2 = _ab(tk)
+    a00, a01, a02, a10, a11, a12, a20, a21, a22 = _nine(tk, L.K_A)
+    b0, b1, b2 = tk[L.K_B], tk[L.K_B + 1], tk[L.K_B + 2]
     w0 = st[L.S_W]
     w1 = st[L.S_W + 1]
     w2 = st[L.S_W + 2]
