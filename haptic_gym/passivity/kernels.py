@@ -1,14 +1,18 @@
 """Compiled forms of the built-in passivity controllers and the observer, for a 3-DoF tick.
 
-A compiled 5 kHz tick cannot call back into Python for its PC, so every built-in PC has a
-kernel here that computes exactly what its Python ``dissipate`` computes (the tests hold them
-to 1e-12 relative on random and edge-case ticks), plus the observer in both forms and the
-``step`` composition (observe, then dissipate) with the controller's state in a small array.
+Each built-in PC's arithmetic is written here once, as a function on 3-vectors that its class
+names (``kernel = "..."``): the compiled tick runs it, and so do the PC's own ``step`` and
+``dissipate`` on three axes (numba-compiled, or the same source interpreted without numba).
+The class's numpy ``_kn`` (any dimension) is the reference the tests hold it to (1e-12
+relative on random and edge-case ticks). Also here: the observer in both forms and the
+``step`` composition (observe, demand, dissipate) with the controller's state in a small array.
 
-The entry a compiled tick calls is :func:`pc_step`; :func:`kernel_spec` maps a Python PC to the
-integer id and arrays it takes, or to ``None`` for a PC that has no kernel (a plug-in, a
-subclass), which then runs through the Python tick; :func:`write_back` copies the state back
-into the Python PC after a compiled run so that the object stays truthful.
+The entry a compiled tick calls is :func:`pc_step`; a PC's own Python ``step`` calls
+:func:`pc_step_checked`. :func:`kernel_spec` maps a Python PC to the integer id and arrays it
+takes (from its class's ``kernel`` name), or to ``None`` for a PC that has no kernel (a
+plug-in, a subclass), which then drives the loop's stages from Python; :func:`write_back`
+copies the state back into the Python PC after a compiled run so that the object stays
+truthful.
 
 Layouts (all float64, C-contiguous):
 
@@ -37,9 +41,9 @@ Layouts (all float64, C-contiguous):
 * ``out`` (length :data:`OUT_SIZE`): ``[f_cmd_0, f_cmd_1, f_cmd_2, energy, dissipated, alpha,
   alpha_o]``, the fields of :class:`~haptic_gym.passivity.Dissipation`.
 
-numba is a dependency of the simulator, optional for this package alone. Without it this module imports and
-:func:`kernel_spec`/:func:`write_back` work, the kernels run as plain (slow) Python, and
-:data:`AVAILABLE` is ``False``: a loop should then run its Python tick.
+numba is a dependency of the simulator, optional for this package alone. Without it this
+module imports, :func:`kernel_spec`/:func:`write_back` work, the kernels run as plain (slow)
+Python (the same source), and :data:`AVAILABLE` is ``False``.
 
 Compilation (about 10 s for every kernel, on first call) is cached on disk (``cache=True``):
 numba writes ``*.nbi``/``*.nbc`` files to the ``__pycache__`` folder next to this file when
@@ -140,9 +144,9 @@ OK = 0
 BAD_INPUT = 1
 
 # ====================================================================== closed forms
-# Each mirrors the ``_k3`` of its Python class line for line (same operations, same order), so
-# the two agree bit for bit; ``qp``'s Python form sums its dot products left to right as these
-# do (``qp._dot``), and ``prioritized-active-set``'s is below ``qp``.
+# The only form of each PC's three-axis arithmetic (the classes' float copies, ``_k3``, were
+# removed in issue 21 after a bit-for-bit comparison); ``qp``'s numpy reference sums its dot
+# products left to right as these do (``qp._dot``); ``prioritized-active-set``'s is below ``qp``.
 
 
 @_njit
@@ -574,7 +578,7 @@ def _qp(ts, pull, g0, g1, g2, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
 def _active_set(
     ts, pull, g0, g1, g2, w00, w01, w02, w11, w12, w22, f0, f1, f2, v0, v1, v2, e, m0, m1, m2
 ):
-    """``PrioritizedActiveSet._k3`` line for line; ``g = f`` unless ``pull``, ``w`` = M⁻¹."""
+    """``prioritized-active-set`` on three axes; ``g = f`` unless ``pull``, ``w`` = M⁻¹."""
     if not pull:
         g0 = f0
         g1 = f1
@@ -813,6 +817,15 @@ def _k3(pc_id, ts, cap, geo, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
 
 
 @_njit
+def _geo(a, k):
+    """The ten geometry slots ``a[k : k + 10]`` (pull flag, ``g`` (3), ``M⁻¹`` (6)) as a tuple."""
+    return (
+        a[k], a[k + 1], a[k + 2], a[k + 3], a[k + 4], a[k + 5], a[k + 6], a[k + 7], a[k + 8],
+        a[k + 9],
+    )  # fmt: skip
+
+
+@_njit
 def _observe(power, dx_from_v, ts, f0, f1, f2, v0, v1, v2, d0, d1, d2, h0, h1, h2):
     if power:
         return ts * (f0 * v0 + f1 * v1 + f2 * v2)
@@ -886,18 +899,7 @@ def pc_dissipate(pc_id, params, f_ref, v, energy, f_max, out):
         pc_id,
         params[0],
         params[2],
-        (
-            params[4],
-            params[5],
-            params[6],
-            params[7],
-            params[8],
-            params[9],
-            params[10],
-            params[11],
-            params[12],
-            params[13],
-        ),
+        _geo(params, P_PULL),
         f_ref[0],
         f_ref[1],
         f_ref[2],
@@ -976,18 +978,7 @@ def pc_step(pc_id, params, state, f_ref, v, f_max, dx, f_held, out):
         params[3] != 0.0,
         params[2],
         params[14],
-        (
-            params[4],
-            params[5],
-            params[6],
-            params[7],
-            params[8],
-            params[9],
-            params[10],
-            params[11],
-            params[12],
-            params[13],
-        ),
+        _geo(params, P_PULL),
         (state[0], state[1], state[2], state[3]),
         f_ref[0],
         f_ref[1],
@@ -1049,35 +1040,13 @@ def _replay(pc_id, params, state, f_ref, v, f_max, geom, outs):
     ts = params[0]
     power = params[1] != 0.0
     cap = params[2]
-    geo = (
-        params[4],
-        params[5],
-        params[6],
-        params[7],
-        params[8],
-        params[9],
-        params[10],
-        params[11],
-        params[12],
-        params[13],
-    )
+    geo = _geo(params, P_PULL)
     per_tick = geom.shape[0] > 0
     st = (state[0], state[1], state[2], state[3])
     first_bad = -1
     for k in range(f_ref.shape[0]):
         if per_tick:
-            geo = (
-                geom[k, 0],
-                geom[k, 1],
-                geom[k, 2],
-                geom[k, 3],
-                geom[k, 4],
-                geom[k, 5],
-                geom[k, 6],
-                geom[k, 7],
-                geom[k, 8],
-                geom[k, 9],
-            )
+            geo = _geo(geom[k], 0)
         status, st, o = _step_core(
             pc_id,
             ts,
