@@ -9,9 +9,11 @@ import argparse
 import os
 import sys
 from pathlib import Path
+from typing import Any
 
 from haptic_gym.leaderboard.runner import DEFAULT_OUT
 from haptic_gym.leaderboard.suite import DEFAULT_SUITE, MAX_DURATION_S, MAX_REFINE, SuiteError
+from haptic_gym.passivity.isolation import IsolationSettings
 from haptic_gym.validation import ConfigError, arg_float, arg_int, arg_out_dir
 
 
@@ -26,6 +28,19 @@ def _names(text: str, flag: str = "--controllers") -> list[str]:
 #: Largest ``--seeds`` (episodes per suite entry) and ``--jobs``.
 MAX_SEEDS = 1000
 MAX_JOBS = 1024
+
+
+def _isolation(args: argparse.Namespace, out: Path) -> Any:
+    """The plug-in isolation settings of ``--trusted-plugins``, ``--plugin-call-timeout``,
+    ``--plugin-episode-timeout``; the children's output goes to ``<out>/plugin-logs/``."""
+    from haptic_gym.passivity.isolation import IsolationSettings
+
+    return IsolationSettings(
+        mode="in-process" if args.trusted_plugins else "process",
+        call_timeout=args.plugin_call_timeout,
+        episode_timeout=args.plugin_episode_timeout,
+        log_dir=str(out / "plugin-logs"),
+    )
 
 
 def run_cli(args: argparse.Namespace) -> int:
@@ -69,6 +84,7 @@ def run_cli(args: argparse.Namespace) -> int:
             duration=args.duration,
             cells=cells,
             refine=args.refine,
+            isolation=_isolation(args, out),
         )
     except (SuiteError, RuntimeError) as exc:
         print(f"haptic-gym leaderboard: {exc}", file=sys.stderr)
@@ -215,6 +231,29 @@ def add_leaderboard_parser(sub: argparse._SubParsersAction) -> argparse.Argument
         help="smoke test: the suite's quick variant (0.5 s episodes, one seed)",
     )
     p.add_argument("--fresh", action="store_true", help="ignore stored results, run all again")
+    defaults = IsolationSettings()
+    p.add_argument(
+        "--plugin-call-timeout",
+        type=arg_float(0.0, 3600.0, lo_open=True, unit="s"),
+        default=defaults.call_timeout,
+        metavar="S",
+        help="a plug-in PC's deadline per call (reset or tick), in seconds; one that misses "
+        f"it fails its episode (default {defaults.call_timeout:g})",
+    )
+    p.add_argument(
+        "--plugin-episode-timeout",
+        type=arg_float(0.0, 86400.0, lo_open=True, unit="s"),
+        default=defaults.episode_timeout,
+        metavar="S",
+        help="a plug-in PC's wall-clock limit per episode, in seconds (default "
+        f"{defaults.episode_timeout:g})",
+    )
+    p.add_argument(
+        "--trusted-plugins",
+        action="store_true",
+        help="run plug-in PCs in the scoring processes instead of one process each (your own "
+        "code only: faster, not isolated; their rows are marked in-process on every report)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument(

@@ -34,7 +34,9 @@ def make_pc(controller: Any, observer: str = "displacement", ts: float = TS) -> 
     """A passivity controller for a loop ticking every ``ts`` seconds.
 
     Args:
-        controller: A registry name or ``"package.module:Class"`` (built at ``ts``), an
+        controller: A registry name or ``"package.module:Class"`` (built at ``ts``; a
+            plug-in is built in a child process when the isolation settings say so, see
+            :mod:`haptic_gym.passivity.isolation`), an
             instance (returned as is if its ``ts`` is the loop's), or ``None`` (= ``"none"``).
         observer: Observer form for a name: ``"displacement"`` or ``"power"``.
         ts: The loop's tick period (s), ``1 / loop_rate``.
@@ -44,10 +46,13 @@ def make_pc(controller: Any, observer: str = "displacement", ts: float = TS) -> 
             (``ConfigError``) an instance whose ``ts`` is not ``ts``, naming both.
     """
     from haptic_gym.passivity import PassivityController, make_controller
+    from haptic_gym.passivity.isolation import IsolatedController, isolates
 
     if controller is None:
         controller = "none"
     if isinstance(controller, str):
+        if isolates(controller):  # a plug-in, under the harness: in a process of its own
+            return IsolatedController(controller, ts=ts, observer=observer)
         return make_controller(controller, ts=ts, observer=observer)
     if isinstance(controller, PassivityController) or (
         hasattr(controller, "step") and hasattr(controller, "reset")

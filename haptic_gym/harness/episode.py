@@ -194,10 +194,12 @@ def run_one(episode: Mapping[str, Any], episode_fn: str | EpisodeFn | None = Non
         that needs an optional extra this worker lacks comes back ``skipped`` (the message)
         and ``transient`` (not stored; it is no failure of the controller).
     """
+    from haptic_gym.passivity import isolation
     from haptic_gym.validation import MissingExtraError
 
     ep = Episode.from_dict(episode)
     physics = episode.get("physics") or {}
+    plugins = isolation.IsolationSettings.from_dict(episode.get("isolation"))
     t0 = time.perf_counter()
     metrics: dict[str, float | None] | None = None
     error = tb = skipped = None
@@ -208,18 +210,21 @@ def run_one(episode: Mapping[str, Any], episode_fn: str | EpisodeFn | None = Non
         # without a sensing axis or physics block need not take them
         extra = {} if ep.sensing == "ideal" else {"sensing": ep.sensing}
         extra.update(_physics_kwargs(physics))
-        metrics, reason = _clean_metrics(
-            fn(
-                controller=ep.controller,
-                scenario=ep.scenario,
-                seed=ep.seed,
-                device=ep.device,
-                duration=ep.duration,
-                **extra,
+        with isolation.using(plugins):
+            metrics, reason = _clean_metrics(
+                fn(
+                    controller=ep.controller,
+                    scenario=ep.scenario,
+                    seed=ep.seed,
+                    device=ep.device,
+                    duration=ep.duration,
+                    **extra,
+                )
             )
-        )
     except MissingExtraError as exc:  # not the controller's fault: skip the cell
         skipped = f"skipped: {exc}"
+    except isolation.PluginFailure as exc:  # the plug-in's process failed: one line
+        error = f"PluginFailure: {exc}"
     except Exception as exc:  # the runner records it and goes on
         error = f"{type(exc).__name__}: {exc}"
         tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__)[-6:])
@@ -234,6 +239,8 @@ def run_one(episode: Mapping[str, Any], episode_fn: str | EpisodeFn | None = Non
         "wall_time_s": time.perf_counter() - t0,
         "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
     }
+    if not isolation.is_builtin(ep.controller):
+        rec["isolation"] = plugins.mode  # in-process rows are marked on every report
     if skipped:
         rec.update(skipped=skipped, transient=True)
     return rec

@@ -18,20 +18,27 @@ CONTROLLER_COST = {"qp": 1.5}
 AGENT_COST = 1.75
 
 
-def resolve_controllers(names: Sequence[str] | None) -> tuple[list[str], dict[str, str]]:
+def resolve_controllers(
+    names: Sequence[str] | None, isolate: bool = True
+) -> tuple[list[str], dict[str, str]]:
     """The controllers to run and the ones that cannot be run.
 
     Args:
         names: Registry names or ``"package.module:Class"`` paths; ``None`` for every registered
             controller (plug-ins that fail to load are reported as broken).
+        isolate: Check each plug-in by building it in a process of its own
+            (:func:`haptic_gym.passivity.isolation.probe`), so that none of its code runs in
+            this one; ``False`` imports it here (trusted, in-process plug-ins).
 
     Returns:
         ``(controllers, errors)``: all names, in order, and ``{name: message}`` for the broken.
     """
-    from haptic_gym.passivity import ENTRY_POINT_GROUP, controller_class, list_controllers
+    from haptic_gym.passivity import BUILTIN, ENTRY_POINT_GROUP, controller_class, list_controllers
+    from haptic_gym.passivity.isolation import PluginFailure, probe
 
     if names is None:
-        names = list(list_controllers())
+        # entry points by name only: loading them would run their code here
+        names = list(BUILTIN) if isolate else list(list_controllers())
         for ep in metadata.entry_points(group=ENTRY_POINT_GROUP):
             if ep.name not in names:
                 names.append(ep.name)  # a plug-in that failed to load: report it
@@ -43,7 +50,12 @@ def resolve_controllers(names: Sequence[str] | None) -> tuple[list[str], dict[st
             continue
         out.append(n)
         try:
-            controller_class(n)
+            if isolate and n not in BUILTIN:
+                probe(n)
+            else:
+                controller_class(n)
+        except PluginFailure as exc:
+            errors[n] = str(exc)
         except Exception as exc:
             errors[n] = f"{type(exc).__name__}: {exc}"
     return out, errors

@@ -48,6 +48,7 @@ from haptic_gym.harness.store import RESULTS_FILE, ResultsStore, record_key
 from haptic_gym.harness.versions import package_versions
 from haptic_gym.leaderboard.plan import episode_cost, prepare_suite, resolve_controllers
 from haptic_gym.leaderboard.suite import DEFAULT_SUITE, Suite, SuiteEntry
+from haptic_gym.passivity.isolation import IsolationSettings, is_builtin, using
 from haptic_gym.provenance import environment
 
 #: Default output folder of ``haptic-gym leaderboard`` (relative to the working directory).
@@ -125,6 +126,7 @@ def run_leaderboard(
     duration: float | None = None,
     cells: Sequence[str] | None = None,
     refine: int | None = None,
+    isolation: IsolationSettings | None = None,
 ) -> RunResult:
     """Run every controller over a suite, resuming from ``<out>/results.jsonl``.
 
@@ -151,6 +153,10 @@ def run_leaderboard(
         refine: Run on the suite's physics refined this many times
             (:meth:`~haptic_gym.leaderboard.suite.Suite.with_refinement`);
             ``<name>+refine<N>``, stored under that name.
+        isolation: How plug-in PCs run (:class:`~haptic_gym.passivity.isolation.
+            IsolationSettings`); ``None``: each in a process of its own with the default
+            deadlines, its output in ``<out>/plugin-logs/``. Built-in PCs always run here,
+            compiled.
 
     Returns:
         The :class:`RunResult`; ``.scores()`` scores it.
@@ -165,7 +171,10 @@ def run_leaderboard(
         resolve_episode_fn(episode_fn)  # a bad path is refused before anything runs
     t0 = time.perf_counter()
     s, entry_errors, skipped = prepare_suite(suite, seeds, quick, sensing, duration, cells, refine)
-    names, cerr = resolve_controllers(controllers)
+    if isolation is None:
+        isolation = IsolationSettings(log_dir=str(Path(out) / "plugin-logs"))
+    with using(isolation):
+        names, cerr = resolve_controllers(controllers, isolate=isolation.mode == "process")
     runnable = [c for c in names if c not in cerr]
     plan = s.episodes(runnable)
     versions = package_versions(episode_fn)
@@ -174,6 +183,12 @@ def run_leaderboard(
     store = ResultsStore(Path(out) / RESULTS_FILE)
     with store.lock():
         done = reusable(store, versions, fresh)
+        # a plug-in's records are reused only from a run that isolated it the same way
+        done = {
+            k: r
+            for k, r in done.items()
+            if is_builtin(r["controller"]) or r.get("isolation") == isolation.mode
+        }
         pending = sorted(
             (ep for ep in plan if ep.key() not in done), key=lambda e: (-episode_cost(e), e)
         )
@@ -182,7 +197,8 @@ def run_leaderboard(
         skipped_now: dict[str, str] = {}
         bar = progress_bar(len(plan), n_reused, "ep", s.name, enabled=progress)
         phys = {"physics": dict(s.physics)} if s.physics else {}
-        eps = [ep.to_dict() | phys for ep in pending]
+        iso = {"isolation": isolation.to_dict()}
+        eps = [ep.to_dict() | phys | ({} if is_builtin(ep.controller) else iso) for ep in pending]
         run = run_pending(
             store,
             eps,

@@ -29,6 +29,7 @@ from haptic_gym.device.kinematics import sym3
 from haptic_gym.loop import stages
 from haptic_gym.loop import state as L
 from haptic_gym.loop.stats import RunStats
+from haptic_gym.passivity.isolation import PluginFailure
 
 __all__ = [
     "INERTIA_STEP",
@@ -277,6 +278,8 @@ def run_driven(loop: Any, n: int) -> tuple[RunStats, str]:
             set_geo(gvec if tk[L.K_PULL] != 0.0 else None)
         try:
             res = pc_step(fref, vv, fmax, dxa, fheld)
+        except PluginFailure:  # its process failed: not a divergence, the episode fails
+            raise
         except Exception as exc:  # a plug-in's bug: the episode fails, blamed on the PC
             diverged = _pc_raised(pc, exc)
             break

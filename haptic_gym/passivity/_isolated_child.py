@@ -1,0 +1,206 @@
+"""The child side of :mod:`haptic_gym.passivity.isolation`: one plug-in PC in its own process.
+
+Started as ``python -c "...main()" R W SPEC TS OBSERVER``: it reads fixed-size requests from
+file descriptor ``R`` and writes responses to ``W``; its stdout and stderr are the scorer's log
+file. It greets with the PC's name, summary, whether it reads geometry, and the digest of the
+plug-in's source, then answers ``reset`` and ``step`` until told to quit or its pipe closes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def _die_with_parent() -> None:
+    """Ask Linux to kill this process when its parent dies (a hung plug-in cannot outlive it)."""
+    try:
+        import ctypes
+        import signal
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG
+    except Exception:  # not Linux: the closed pipe still ends a well-behaved child
+        pass
+
+
+def source_files(cls: type) -> list[Path]:
+    """The files a plug-in class's behaviour comes from: its module's file and, when the module
+    is part of a package, every ``.py`` file of that top-level package (sorted)."""
+    mod = sys.modules.get(cls.__module__)
+    file = getattr(mod, "__file__", None)
+    if not file:
+        return []
+    path = Path(file).resolve()
+    top = cls.__module__.split(".")[0]
+    top_mod = sys.modules.get(top)
+    top_file = getattr(top_mod, "__file__", None)
+    if top_file and Path(top_file).name == "__init__.py":
+        root = Path(top_file).resolve().parent
+        files = sorted(p for p in root.rglob("*.py") if "__pycache__" not in p.parts)
+        return files if path in files else sorted({*files, path})
+    return [path]
+
+
+def source_digest(cls: type) -> str:
+    """SHA-256 over the plug-in's source files (relative names and contents), hex; ``""`` when
+    the class has no source file."""
+    files = source_files(cls)
+    if not files:
+        return ""
+    base = files[0].parent if len(files) == 1 else Path(os.path.commonpath(files))
+    h = hashlib.sha256()
+    for p in files:
+        h.update(str(p.relative_to(base)).encode())
+        h.update(b"\0")
+        h.update(p.read_bytes())
+        h.update(b"\0")
+    return h.hexdigest()
+
+
+def _send(w: int, resp: np.ndarray, status: float, text: str = "") -> None:
+    data = text.encode("utf-8", "replace")[:65536]
+    resp[0] = status
+    if status != 0.0:
+        resp[1] = float(len(data))
+    os.write(w, resp.tobytes() + data if data or status != 0.0 else resp)
+
+
+def _greet(spec: str, ts: float, observer: str) -> tuple[Any, dict[str, Any]]:
+    from haptic_gym.passivity import make_controller
+
+    pc = make_controller(spec, ts=ts, observer=observer)
+    cls = type(pc)
+    if vars(cls).get("kernel"):  # a built-in class named by path: its compiled form
+        _warm_up(spec, ts, observer)
+    return pc, {
+        "ok": True,
+        "name": str(getattr(pc, "name", "") or cls.__name__),
+        "summary": str(getattr(pc, "summary", "") or ""),
+        "uses_geometry": bool(getattr(pc, "uses_geometry", False)),
+        "class": f"{cls.__module__}:{cls.__qualname__}",
+        "source_digest": source_digest(cls),
+        "source_files": [str(p) for p in source_files(cls)],
+    }
+
+
+def _warm_up(spec: str, ts: float, observer: str) -> None:
+    """Run a few dissipating ticks on a second instance, so that loading a compiled form (a
+    class with its own ``kernel``) is not charged to the first call's deadline."""
+    from haptic_gym.passivity import make_controller
+
+    try:
+        pc = make_controller(spec, ts=ts, observer=observer)
+        pc.reset(-1e-3)
+        z = np.zeros(3)
+        for _ in range(3):
+            pc.step(np.ones(3), np.full(3, 0.1), np.full(3, 10.0), z, z)
+    except Exception:  # its own episode will say what is wrong
+        pass
+
+
+def main() -> None:
+    """Serve one plug-in PC over the pipes named on the command line."""
+    _die_with_parent()
+    from haptic_gym.passivity.base import KEEP
+    from haptic_gym.passivity.isolation import (
+        OP_QUIT,
+        OP_RESET,
+        OP_STEP,
+        R_DX,
+        R_HELD,
+        R_INERTIA,
+        R_INERTIA_OP,
+        R_PULL,
+        R_PULL_OP,
+        REQ_SIZE,
+        RESP_SIZE,
+        ST_BAD,
+        ST_EXIT,
+        ST_HELLO,
+        ST_OK,
+        ST_RAISED,
+    )
+
+    r, w = int(sys.argv[1]), int(sys.argv[2])
+    spec, ts, observer = sys.argv[3], float(sys.argv[4]), sys.argv[5]
+    resp = np.zeros(RESP_SIZE)
+    try:
+        pc, info = _greet(spec, ts, observer)
+    except BaseException as exc:
+        _send(w, resp, ST_HELLO, json.dumps({"ok": False, "error": f"{type(exc).__name__}: {exc}"}))
+        sys.stdout.flush()
+        os._exit(1)
+    _send(w, resp, ST_HELLO, json.dumps(info))
+    req = np.zeros(REQ_SIZE)
+    view = memoryview(req).cast("B")
+    need = REQ_SIZE * 8
+    f_ref, v, f_max = req[1:4], req[4:7], req[7:10]
+    dx_buf, held_buf = req[10:13], req[13:16]
+    pull = np.zeros(3)
+    has_pull = False
+    ok = np.zeros(RESP_SIZE)
+    while True:
+        got = 0
+        while got < need:
+            k = os.readv(r, [view[got:]])
+            if k == 0:  # the scorer is gone
+                os._exit(0)
+            got += k
+        op = req[0]
+        try:
+            if op == OP_STEP:
+                p_op, i_op = req[R_PULL_OP], req[R_INERTIA_OP]
+                if p_op or i_op:
+                    if p_op == 2.0:
+                        pull[:] = req[R_PULL : R_PULL + 3]
+                        has_pull = True
+                    elif p_op == 1.0:
+                        has_pull = False
+                    if i_op == 1.0:
+                        inertia: Any = None
+                    elif i_op == 2.0:
+                        inertia = float(req[R_INERTIA])
+                    elif i_op == 3.0:
+                        inertia = req[R_INERTIA : R_INERTIA + 9].reshape(3, 3).copy()
+                    else:
+                        inertia = KEEP
+                    pc.set_geometry(pull if has_pull else None, inertia)
+                res = pc.step(
+                    f_ref,
+                    v,
+                    f_max,
+                    dx_buf if req[R_DX] else None,
+                    held_buf if req[R_HELD] else None,
+                )
+                c = np.asarray(res.f_cmd, dtype=float).reshape(-1)
+                if c.shape != (3,):
+                    raise ValueError(f"f_cmd has shape {c.shape}, expected (3,)")
+                ok[1:4] = c
+                ok[4] = res.energy
+                ok[5] = res.dissipated
+                ok[6] = res.alpha
+                ok[7] = res.alpha_o
+                ok[8] = pc.energy
+                ok[0] = ST_OK
+                os.write(w, ok)
+            elif op == OP_RESET:
+                pc.reset(float(req[1]))
+                ok[:] = 0.0
+                ok[8] = pc.energy
+                os.write(w, ok)
+            elif op == OP_QUIT:
+                os._exit(0)
+            else:
+                _send(w, resp, ST_BAD, f"unknown request {op!r}")
+        except Exception as exc:
+            _send(w, resp, ST_RAISED, f"{type(exc).__name__}: {exc}")
+        except BaseException as exc:  # sys.exit, KeyboardInterrupt: report, then end
+            _send(w, resp, ST_EXIT, f"{type(exc).__name__}: {exc}")
+            os._exit(1)
