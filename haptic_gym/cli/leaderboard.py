@@ -111,6 +111,12 @@ def run_cli(args: argparse.Namespace) -> int:
     for label, why in res.skipped.items():
         print(f"cell {label} {why}", file=sys.stderr)
     paths = write_reports(scores, out, res.entry_errors, run, figures=not args.no_figures)
+    if res.repaired:
+        print(
+            f"{res.results_path}: {res.repaired} damaged line{'s' * (res.repaired != 1)} moved "
+            f"to {res.results_path.name}.rejected (with the time and the reason), not deleted",
+            file=sys.stderr,
+        )
     print(
         f"\n{res.results_path}: {res.repaired} bad line{'s' * (res.repaired != 1)} repaired, "
         f"{res.n_reused} episodes reused, {res.n_run} run, {len(res.skipped)} cells skipped; "
@@ -234,8 +240,10 @@ def add_leaderboard_parser(sub: argparse._SubParsersAction) -> argparse.Argument
             "tolerances. With --against REFERENCE instead of DIR: re-run the reference's "
             "(controller, cell) pairs here and judge each one episode by episode where the "
             "suite measured it deterministic across libm paths, by its seed mean where it is "
-            "chaotic (docs/leaderboard.md, 'Reproducing the published numbers'). Exit status "
-            "0 if everything agrees, 1 on any disagreement or a line that fails its CRC, 2 if "
+            "chaotic (docs/leaderboard.md, 'Reproducing the published numbers'). DIR's file is "
+            "checked first: every line's SHA-256 and the file's SHA-256 against the header of "
+            "DIR/leaderboard.json (or --sha256); a file that fails is refused without re-running. "
+            "Exit status 0 if everything agrees, 1 on a refused file or any disagreement, 2 if "
             "there is no results file."
         ),
     )
@@ -261,6 +269,19 @@ def add_leaderboard_parser(sub: argparse._SubParsersAction) -> argparse.Argument
         metavar="N",
         help="episodes to re-run (default 10; all if fewer); with --against, (controller, "
         "cell) pairs, every seed of each (default: every pair)",
+    )
+    v.add_argument(
+        "--all",
+        dest="verify_all",
+        action="store_true",
+        help="re-run every episode of DIR (instead of a sample; docs/leaderboard.md says what "
+        "it costs)",
+    )
+    v.add_argument(
+        "--sha256",
+        dest="verify_sha256",
+        metavar="HEX",
+        help="the SHA-256 the results file must have (e.g. published with a submission)",
     )
     v.add_argument(
         "--seed", type=arg_int(0, 2**32 - 1), default=0, metavar="S", help="sample seed (0)"
@@ -320,6 +341,8 @@ def verify_cli(args: argparse.Namespace) -> int:
     if (args.dir is None) == (args.against is None):
         raise ConfigError("leaderboard verify needs either DIR or --against REFERENCE, not both")
     if args.against is not None:
+        if args.verify_all or args.verify_sha256:
+            raise ConfigError("--all and --sha256 apply to verify DIR only")
         ctrls = None if args.verify_controllers is None else _names(args.verify_controllers)
         code, text = verify_against_cli_run(
             args.against,
@@ -333,13 +356,16 @@ def verify_cli(args: argparse.Namespace) -> int:
     else:
         if args.verify_controllers is not None:
             raise ConfigError("--controllers applies to verify --against only")
+        if args.verify_all and args.sample is not None:
+            raise ConfigError("verify takes --sample N or --all, not both")
         code, text = verify_cli_run(
             args.dir,
-            10 if args.sample is None else args.sample,
+            None if args.verify_all else 10 if args.sample is None else args.sample,
             args.seed,
             args.verify_suite,
             args.verify_episode_fn,
             args.verify_jobs,
+            args.verify_sha256,
         )
     print(text, file=sys.stderr if code == 2 else sys.stdout)
     return code

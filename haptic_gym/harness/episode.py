@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from datetime import datetime, timezone
 from typing import Any
 
-from haptic_gym.harness.versions import package_versions
+from haptic_gym.harness.versions import controller_versions, package_versions
 from haptic_gym.provenance import environment
 
 EpisodeFn = Callable[..., Mapping[str, float]]
@@ -189,7 +189,8 @@ def run_one(episode: Mapping[str, Any], episode_fn: str | EpisodeFn | None = Non
     Returns:
         The record: the key fields, ``metrics`` (non-finite values as ``None``) or ``None``,
         ``error`` (``"Type: message"``) and ``traceback`` or ``None``, ``reason`` (why it
-        diverged, e.g. the PC and its bad value; ``""`` if it did not), ``versions``,
+        diverged, e.g. the PC and its bad value; ``""`` if it did not), ``versions`` (with a
+        plug-in PC's source digest, :func:`~.versions.controller_versions`),
         ``environment``, ``wall_time_s`` (s) and ``finished`` (UTC, ISO 8601). An episode
         that needs an optional extra this worker lacks comes back ``skipped`` (the message)
         and ``transient`` (not stored; it is no failure of the controller).
@@ -229,7 +230,7 @@ def run_one(episode: Mapping[str, Any], episode_fn: str | EpisodeFn | None = Non
         "error": error,
         "traceback": tb,
         "reason": reason,
-        "versions": package_versions(episode_fn),
+        "versions": package_versions(episode_fn) | controller_versions(ep.controller),
         "environment": environment(physics=episode_physics(ep.sensing, physics)),
         "wall_time_s": time.perf_counter() - t0,
         "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),

@@ -30,7 +30,7 @@ from typing import Any
 
 from haptic_gym.harness.episode import EpisodeFn
 from haptic_gym.harness.store import ResultsStore, record_key
-from haptic_gym.harness.versions import MATCHED_VERSIONS
+from haptic_gym.harness.versions import CONTROLLER_SOURCE, MATCHED_VERSIONS, controller_versions
 
 #: The backends :func:`run_pending` knows.
 BACKENDS = ("local", "ray")
@@ -59,7 +59,9 @@ def check_backend(backend: str, address: str | None = None) -> None:
 def reusable(
     store: ResultsStore, versions: Mapping[str, str], fresh: bool = False
 ) -> dict[tuple, dict[str, Any]]:
-    """The stored records a run may reuse, by key: same :data:`MATCHED_VERSIONS`, no error.
+    """The stored records a run may reuse, by key: same :data:`MATCHED_VERSIONS`, the same
+    plug-in source (:data:`CONTROLLER_SOURCE`, digested now: an edited plug-in's records are
+    not reused; a built-in's record has none and needs none), no error.
 
     Reading the store repairs it (:meth:`ResultsStore.load`); the caller holds its lock.
 
@@ -72,10 +74,16 @@ def reusable(
         ``{record key: record}``.
     """
     done: dict[tuple, dict[str, Any]] = {}
+    plugin: dict[str, str | None] = {}  # controller -> its source digest now (once per call)
     for rec in store.load():
-        same = all(rec.get("versions", {}).get(k) == versions[k] for k in MATCHED_VERSIONS)
+        got = rec.get("versions") or {}
+        same = all(got.get(k) == versions[k] for k in MATCHED_VERSIONS)
         if same and not fresh and not rec.get("error"):
-            done[record_key(rec)] = rec
+            c = str(rec.get("controller"))
+            if c not in plugin:
+                plugin[c] = controller_versions(c).get(CONTROLLER_SOURCE)
+            if got.get(CONTROLLER_SOURCE) == plugin[c]:
+                done[record_key(rec)] = rec
     return done
 
 

@@ -8,7 +8,9 @@ Files written to the output folder by :func:`write_reports`:
   warning when the versions are not the lock's (:mod:`haptic_gym.provenance`);
 * ``leaderboard.csv``: one row per (controller, cell or ``ALL``, metric): mean, CI low, CI high,
   number of seeds;
-* ``leaderboard.json``: everything, machine-readable (``null`` for undefined numbers);
+* ``leaderboard.json``: everything, machine-readable (``null`` for undefined numbers), with
+  ``results_file``: the SHA-256 of ``results.jsonl`` as scored (:func:`results_header`), which
+  ``leaderboard verify`` checks the file against (``leaderboard.md`` names it too);
 * ``leaderboard.html``: the self-contained results page (:mod:`.page`);
 * the figures of :mod:`.figures` (``fig_*.png``).
 """
@@ -197,6 +199,15 @@ def write_csv(scores: Scores, path: str | Path) -> None:
                     put(c, k, cell, m, s)
 
 
+def results_header(out: str | Path) -> dict[str, Any] | None:
+    """The digest of ``out/results.jsonl`` (:func:`haptic_gym.harness.store.file_digest`) the
+    report header records, ``None`` when the folder holds no results file."""
+    from haptic_gym.harness.store import RESULTS_FILE, file_digest
+
+    path = Path(out) / RESULTS_FILE
+    return file_digest(path) if path.is_file() else None
+
+
 def write_reports(
     scores: Scores,
     out: str | Path,
@@ -226,12 +237,19 @@ def write_reports(
         "csv": out / "leaderboard.csv",
         "json": out / "leaderboard.json",
     }
-    paths["md"].write_text(markdown_report(scores, entry_errors, run), encoding="utf-8")
+    digest = results_header(out)
+    md = markdown_report(scores, entry_errors, run)
+    data = scores_json(scores, entry_errors, run)
+    if digest is not None:  # the file as scored: `leaderboard verify` checks it against this
+        title, sep, rest = md.partition("\n\n")
+        md = (
+            f"{title}{sep}Results file `{digest['file']}`: SHA-256 `{digest['sha256']}` "
+            f"({digest['lines']} lines, {digest['bytes']} bytes).\n\n{rest}"
+        )
+        data["results_file"] = digest
+    paths["md"].write_text(md, encoding="utf-8")
     write_csv(scores, paths["csv"])
-    paths["json"].write_text(
-        json.dumps(scores_json(scores, entry_errors, run), indent=1, allow_nan=False) + "\n",
-        encoding="utf-8",
-    )
+    paths["json"].write_text(json.dumps(data, indent=1, allow_nan=False) + "\n", encoding="utf-8")
     figs: dict[str, Path] = {}
     if figures and scores.ranking:
         for key, (fname, _, draw) in FIGURES.items():

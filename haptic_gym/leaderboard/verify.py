@@ -1,5 +1,13 @@
-"""``haptic-gym leaderboard verify DIR``: re-run a seeded random sample of a results file's
-episodes and check that every metric agrees with the stored value within the suite's tolerance.
+"""``haptic-gym leaderboard verify DIR``: check a results file, then re-run a seeded random sample
+of its episodes and check that every metric agrees with the stored value within the suite's
+tolerance.
+
+The file is checked first, whole: every line must pass its SHA-256 (or, in a legacy file, its
+CRC-32; :func:`haptic_gym.harness.store.check_line`), and the file must have the SHA-256 that
+the report header beside it (``leaderboard.json``'s ``results_file``) or ``--sha256`` names.
+Per-record digests are unkeyed, so an edit that recomputes them passes the first check; the file
+digest catches it, and where there is no header the re-runs can, with the probability
+:func:`catch_probability` gives. A file that fails is refused without re-running anything.
 
 Episodes are deterministic on one machine (an episode's numbers depend only on its key), but
 another machine's floating point may differ in the last bits and a contact episode can grow
@@ -15,6 +23,7 @@ Example:
 
 from __future__ import annotations
 
+import json
 import math
 import random
 from collections.abc import Mapping, Sequence
@@ -24,7 +33,7 @@ from typing import Any
 
 from haptic_gym.harness.episode import EpisodeFn
 from haptic_gym.harness.pool import iter_local
-from haptic_gym.harness.store import RESULTS_FILE, ResultsStore, record_key
+from haptic_gym.harness.store import RESULTS_FILE, ResultsStore, file_digest, record_key
 from haptic_gym.leaderboard.crosscheck import (
     UNCOMPARED,
     _machine,
@@ -44,7 +53,7 @@ class Verification:
     Attributes:
         results_path: The results file checked.
         n_records: Valid records in it.
-        bad_lines: Lines that fail their CRC or are not records (tampered or truncated).
+        bad_lines: Lines that fail their checksum or are not records (tampered or truncated).
         sampled: Keys of the episodes re-run, in sample order.
         metrics: ``{metric: {"compared", "agreed", "max_diff", "abs", "rel"}}``.
         disagreements: One line per disagreeing (episode, metric or status).
@@ -52,6 +61,11 @@ class Verification:
         machine: ``{field: (recorded, here)}`` where the records' machine (CPU, glibc, libm
             path) differs from this one (:func:`haptic_gym.provenance.machine_differences`):
             information, not a failure.
+        refused: Why the file itself fails (bad lines, a file digest that does not match,
+            legacy lines among SHA-256 ones); nothing is re-run then.
+        notes: What the file check could not establish (no report header, legacy records).
+        legacy: Legacy (CRC-32) records among the valid ones.
+        sha256: SHA-256 of the file's bytes.
     """
 
     results_path: Path
@@ -62,23 +76,60 @@ class Verification:
     disagreements: list[str] = field(default_factory=list)
     versions: dict[str, tuple[str, str]] = field(default_factory=dict)
     machine: dict[str, tuple[str, str]] = field(default_factory=dict)
+    refused: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    legacy: int = 0
+    sha256: str = ""
 
     @property
     def ok(self) -> bool:
-        """True when every sampled episode agrees and no line of the file is bad."""
-        return bool(self.sampled) and not self.disagreements and not self.bad_lines
+        """True when the file passes its checks and every sampled episode agrees."""
+        return (
+            bool(self.sampled) and not self.disagreements and not self.bad_lines
+        ) and not self.refused
+
+    def verdict(self) -> str:
+        """One line: ``verify: OK ...`` or ``verify: FAILED ...`` with the first reason."""
+        if self.refused:
+            more = f" (+{len(self.refused) - 1} more)" if len(self.refused) > 1 else ""
+            return f"verify: FAILED: {self.refused[0]}{more}"
+        if self.disagreements:
+            return (
+                f"verify: FAILED: {len(self.disagreements)} disagreement(s) in "
+                f"{len(self.sampled)} re-run episodes"
+            )
+        if not self.sampled:
+            return "verify: FAILED: nothing to verify"
+        return (
+            f"verify: OK: the file passes its checks and all {len(self.sampled)} re-run "
+            f"episodes of {self.n_records} agree"
+        )
+
+    def coverage(self) -> str:
+        """What the re-run sample would catch (:func:`catch_probability`)."""
+        n, s = self.n_records, len(self.sampled)
+        if not n or not s:
+            return f"Re-ran {s} of {n} episodes."
+        k3 = max(1, n // 3)
+        k95 = next((k for k in range(1, n + 1) if catch_probability(n, k, s) >= 0.95), n)
+        return (
+            f"Re-ran {s} of {n} episodes: a sample of {s} catches at least one of k altered "
+            f"records with probability {catch_probability(n, 1, s):.3f} for k = 1, "
+            f"{catch_probability(n, k3, s):.3f} for k = {k3} (a third, as issue 22's 8 of 24), "
+            f"0.95 from k = {k95} (hypergeometric; an alteration within the suite's tolerance "
+            "is not caught by a re-run)."
+        )
 
     def markdown(self) -> str:
-        """The per-metric agreement table and the disagreements, as Markdown."""
+        """The file check, the per-metric agreement table and the disagreements, as Markdown;
+        the last line is :meth:`verdict`."""
         out = [
             f"Verified {len(self.sampled)} of {self.n_records} episodes of "
             f"`{self.results_path}` (re-run here; tolerance |a - b| <= abs + rel·max(|a|, |b|)).",
+            f"- file SHA-256 `{self.sha256}`",
         ]
-        if self.bad_lines:
-            out.append(
-                f"**{self.bad_lines} line(s) fail their CRC or are not records** "
-                "(edited or truncated)."
-            )
+        out += [f"- **refused: {r}**" for r in self.refused]
+        out += [f"- note: {n}" for n in self.notes]
         for k, (old, new) in self.versions.items():
             out.append(f"- recorded {k} {old}, here {new}")
         if self.machine:
@@ -97,9 +148,76 @@ class Verification:
         if self.disagreements:
             out += ["", f"**{len(self.disagreements)} disagreement(s):**"]
             out += [f"- {d}" for d in self.disagreements]
-        else:
-            out += ["", "Every sampled episode agrees." if self.sampled else "Nothing to verify."]
+        elif self.sampled:
+            out += ["", "Every sampled episode agrees."]
+        out += ["", self.coverage(), self.verdict()]
         return "\n".join(out)
+
+
+def catch_probability(n: int, k: int, s: int) -> float:
+    """The probability that ``s`` episodes drawn without replacement from ``n`` include at least
+    one of ``k`` altered ones: ``1 - C(n-k, s) / C(n, s)`` (hypergeometric).
+
+    Example:
+        >>> round(catch_probability(24, 8, 3), 3), catch_probability(24, 1, 24)
+        (0.723, 1.0)
+    """
+    if k <= 0 or s <= 0 or n <= 0:
+        return 0.0
+    s, k = min(s, n), min(k, n)
+    return 1.0 - math.comb(n - k, s) / math.comb(n, s)
+
+
+#: The report beside a results file whose header records the file's digest.
+REPORT_FILE = "leaderboard.json"
+
+
+def check_file(path: Path, store: ResultsStore, res: Verification, sha256: str | None) -> None:
+    """The whole-file checks of :func:`verify_results`, into ``res.refused`` and ``res.notes``."""
+    res.sha256 = file_digest(path)["sha256"]
+    res.legacy = store.legacy
+    if store.rejected:
+        shown = "; ".join(f"line {no}: {why}" for no, why in store.rejected[:3])
+        more = f"; +{len(store.rejected) - 3} more" if len(store.rejected) > 3 else ""
+        res.refused.append(f"{len(store.rejected)} damaged or altered line(s) ({shown}{more})")
+    if store.legacy and store.legacy < res.n_records:
+        res.refused.append(
+            f"{store.legacy} legacy CRC-32 line(s) among SHA-256 records (a downgraded edit, or "
+            "appended by an old version)"
+        )
+    elif store.legacy:
+        res.notes.append(
+            f"{store.legacy} legacy records (CRC-32, written before SHA-256 records): an edit "
+            "with a recomputed CRC cannot be told from the original by the records alone"
+        )
+    expected: list[tuple[str, str]] = []
+    if sha256:
+        expected.append(("--sha256", sha256.strip().lower()))
+    report = path.parent / REPORT_FILE
+    if report.is_file():
+        try:
+            head = json.loads(report.read_text("utf-8")).get("results_file") or {}
+        except (ValueError, AttributeError, UnicodeDecodeError):
+            head = None
+        if head is None:
+            res.refused.append(f"{report} is not a readable report")
+        elif head.get("file") not in (None, path.name):
+            res.notes.append(f"{report} records {head.get('file')!r}, not {path.name}")
+        elif head.get("sha256"):
+            expected.append((f"the header of {report.name}", str(head["sha256"])))
+        else:
+            res.notes.append(f"{report} predates file digests (no results_file in its header)")
+    elif not sha256:
+        res.notes.append(
+            f"no {REPORT_FILE} beside the file and no --sha256: a record edited with a "
+            "recomputed SHA-256 is caught only by the re-runs"
+        )
+    for where, want in expected:
+        if want != res.sha256:
+            res.refused.append(
+                f"{path.name} does not have the SHA-256 {where} records ({want[:16]}…, file "
+                f"{res.sha256[:16]}…): it was changed after the report was written"
+            )
 
 
 def _suite_for(name: str, override: str | Suite | None) -> Suite:
@@ -130,23 +248,28 @@ def _where(rec: Mapping[str, Any]) -> str:
 
 def verify_results(
     out: str | Path,
-    sample: int = 10,
+    sample: int | None = 10,
     seed: int = 0,
     suite: str | Suite | None = None,
     episode_fn: str | EpisodeFn | None = None,
     jobs: int = 0,
+    sha256: str | None = None,
 ) -> Verification:
-    """Re-run a seeded random sample of ``out/results.jsonl`` and compare.
+    """Check ``out/results.jsonl`` (:func:`check_file`), then re-run a seeded random sample of
+    it and compare; a file that fails its checks is refused without re-running.
 
     Args:
         out: A leaderboard output folder (or its ``results.jsonl``).
-        sample: How many episodes to re-run (all of them if the file holds fewer).
+        sample: How many episodes to re-run (all of them if the file holds fewer; ``None``:
+            every episode).
         seed: Seed of the sample (``random.Random(seed)`` over the records sorted by key).
         suite: Suite (name, path or object) whose tolerances apply; default: the installed
             suite each record names.
         episode_fn: The episode function (see :func:`~.episode.resolve_episode_fn`); default
             the real one. A record made with another one disagrees on ``episode_fn``.
         jobs: Worker processes (0: in this process).
+        sha256: The file's expected SHA-256 (e.g. published with a submission), checked as
+            the report header's is.
 
     Returns:
         The :class:`Verification`; ``.ok`` is the verdict.
@@ -159,7 +282,7 @@ def verify_results(
     from haptic_gym.harness.versions import package_versions
     from haptic_gym.provenance import machine_differences
 
-    if sample < 1:
+    if sample is not None and sample < 1:
         raise ValueError(f"--sample must be >= 1 episode, got {sample}")
     path = Path(out)
     path = path if path.suffix == ".jsonl" else path / RESULTS_FILE
@@ -168,7 +291,11 @@ def verify_results(
     store = ResultsStore(path)
     records = sorted(store.load(repair=False), key=record_key)
     res = Verification(path, len(records), store.repaired)
-    picked = random.Random(seed).sample(records, min(sample, len(records)))
+    check_file(path, store, res, sha256)
+    if res.refused:
+        return res
+    n = len(records) if sample is None else min(sample, len(records))
+    picked = random.Random(seed).sample(records, n)
     here = package_versions(episode_fn)
     for k in ("haptic_gym", "source", "mujoco", "numpy", "episode_fn"):
         stored = {str((r.get("versions") or {}).get(k)) for r in picked}
@@ -277,7 +404,7 @@ class Reproduction:
     Attributes:
         reference: The reference results file.
         n_records: Valid records in it.
-        bad_lines: Lines that fail their CRC or are not records.
+        bad_lines: Lines that fail their checksum or are not records.
         pairs: One ``{"controller", "cell", "mode", "seeds", "ok", "details"}`` per
             (controller, cell) re-run: ``mode`` ``"episode"`` (deterministic across libm
             paths: every episode within the suite's tolerances) or ``"distribution"`` (chaotic
@@ -310,7 +437,7 @@ class Reproduction:
         for k, (old, new) in self.versions.items():
             out.append(f"- recorded {k} {old}, here {new}")
         if self.bad_lines:
-            out.append(f"- **{self.bad_lines} line(s) of the reference fail their CRC**")
+            out.append(f"- **{self.bad_lines} line(s) of the reference fail their checksum**")
         out += ["", "| judged | pairs | reproduced |", "|---|---:|---:|"]
         for mode, what in (
             ("episode", "episode by episode (deterministic across libm paths)"),
@@ -544,11 +671,18 @@ def verify_against_cli_run(
 
 
 def verify_cli_run(
-    out: str, sample: int, seed: int, suite: str | None, episode_fn: str | None, jobs: int
+    out: str,
+    sample: int | None,
+    seed: int,
+    suite: str | None,
+    episode_fn: str | None,
+    jobs: int,
+    sha256: str | None = None,
 ) -> tuple[int, str]:
-    """The exit status and text of ``leaderboard verify`` (0 agrees, 1 disagrees, 2 no file)."""
+    """The exit status and text of ``leaderboard verify`` (0 agrees, 1 refused or disagrees,
+    2 no file); the text's last line is the verdict."""
     try:
-        v = verify_results(out, sample, seed, suite, episode_fn, jobs)
+        v = verify_results(out, sample, seed, suite, episode_fn, jobs, sha256)
     except (FileNotFoundError, SuiteError) as exc:
         return 2, f"haptic-gym leaderboard verify: {exc}"
     return (0 if v.ok else 1), v.markdown()
@@ -560,6 +694,8 @@ __all__: Sequence[str] = [
     "Reproduction",
     "Verification",
     "agrees",
+    "catch_probability",
+    "check_file",
     "judge_pair",
     "means_agree",
     "verify_against",
