@@ -24,7 +24,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from haptic_gym.harness.store import RESULTS_FILE, ResultsStore, _crc
+from haptic_gym.harness.store import RESULTS_FILE, ResultsStore, seal
 from haptic_gym.leaderboard.report import problems_markdown, write_reports
 from haptic_gym.leaderboard.runner import run_leaderboard
 from haptic_gym.leaderboard.suite import DEFAULT_SUITE, SuiteError, load_suite, validate_suite
@@ -445,9 +445,8 @@ def _tamper(path: Path, fix_crc: bool) -> dict:
     i = next(i for i, ln in enumerate(lines) if json.loads(ln)["metrics"]["force_rms_error"] > 1)
     rec = json.loads(lines[i])
     rec["metrics"]["force_rms_error"] *= 0.5  # a better-looking controller
-    if fix_crc:
-        rec.pop("crc")
-        rec["crc"] = _crc(rec)
+    if fix_crc:  # the per-record SHA-256 recomputed
+        rec = seal(rec)
     lines[i] = json.dumps(rec, sort_keys=True)
     path.write_text("\n".join(lines) + "\n")
     return rec
@@ -455,7 +454,7 @@ def _tamper(path: Path, fix_crc: bool) -> dict:
 
 def test_a_tampered_record_is_caught(tmp_path, capsys):
     path = _tiny_results(tmp_path)
-    rec = _tamper(path, fix_crc=True)  # a careful forger: the CRC matches
+    rec = _tamper(path, fix_crc=True)  # a careful forger: the record's SHA-256 matches
     v = verify_results(tmp_path, sample=100, episode_fn=FAKE)
     assert not v.ok and v.bad_lines == 0
     (bad,) = v.disagreements
@@ -463,7 +462,7 @@ def test_a_tampered_record_is_caught(tmp_path, capsys):
     assert "`force_rms_error` stored" in bad
     rc = _main(["leaderboard", "verify", str(tmp_path), "--sample", "100", "--episode-fn", FAKE])
     assert rc == 1 and "1 disagreement(s)" in capsys.readouterr().out
-    # an edit that breaks the CRC is counted even if the sample misses that line
+    # an edit that breaks the record's SHA-256 refuses the file even if the sample misses it
     path2 = _tiny_results(tmp_path / "b")
     _tamper(path2, fix_crc=False)
     v2 = verify_results(tmp_path / "b", sample=1, episode_fn=FAKE)

@@ -18,7 +18,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from haptic_gym.harness.store import RESULTS_FILE, _crc
+from haptic_gym.harness.store import RESULTS_FILE, seal
 from haptic_gym.leaderboard.crosscheck import compare_runs, write_suite_block
 from haptic_gym.leaderboard.runner import run_leaderboard
 from haptic_gym.leaderboard.suite import load_suite, suite_path
@@ -42,7 +42,7 @@ def _run(out: Path, controllers=("tdpa", "prioritized-box", "none")) -> Path:
 
 
 def _edit(path: Path, pick, change) -> int:
-    """Apply ``change(metrics, rec)`` to the records ``pick(rec)`` selects, CRC recomputed (a
+    """Apply ``change(metrics, rec)`` to the records ``pick(rec)`` selects, SHA-256 recomputed (a
     careful forger, or another machine's last bits); returns how many were edited."""
     lines = path.read_text().splitlines()
     n = 0
@@ -50,9 +50,7 @@ def _edit(path: Path, pick, change) -> int:
         rec = json.loads(ln)
         if pick(rec):
             change(rec["metrics"], rec)
-            rec.pop("crc")
-            rec["crc"] = _crc(rec)
-            lines[i] = json.dumps(rec, sort_keys=True)
+            lines[i] = json.dumps(seal(rec), sort_keys=True)
             n += 1
     path.write_text("\n".join(lines) + "\n")
     return n

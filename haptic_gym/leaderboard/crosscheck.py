@@ -65,7 +65,7 @@ def load_records(path: str | Path) -> list[dict[str, Any]]:
 def read_results(path: str | Path) -> tuple[list[dict[str, Any]], int]:
     """The valid records of a results file: a leaderboard folder, a ``.jsonl`` or a
     ``.jsonl.gz`` (the committed reference), and how many lines were left out (not records, or
-    failing their CRC). The file is read once and never rewritten.
+    failing their checksum). The file is read once and never rewritten.
 
     Raises:
         FileNotFoundError: if there is no such file.

@@ -2,11 +2,13 @@
 
 Every finished episode becomes one line of ``<out>/results.jsonl``: the episode's key
 (suite, controller, scenario, device, seed, duration, sensing), its metrics or its error, the
-versions it ran with, and a CRC-32 of the line's content. The file is flushed and fsynced after
-every line, so a killed run loses at most the episodes that were still running. On start the
-file is read back: a line that is not valid JSON, lacks a field or fails its CRC (a partial last
-line, for instance) is dropped, the file is rewritten without it, and its episode is run again.
-A record is reused only if it was produced with the same haptic_gym, MuJoCo and numpy versions;
+versions it ran with, and a SHA-256 of the record's canonical form. The file is flushed and
+fsynced after every line, so a killed run loses at most the episodes that were still running. On
+start the file is read back: a line that is not valid JSON, lacks a field or fails its digest (a
+partial last line, for instance) is moved to ``results.jsonl.rejected``, the file is rewritten
+without it, and its episode is run again. A record is reused only if it was produced with the
+same haptic_gym (and source digest), MuJoCo and numpy versions and, for a plug-in PC, the same
+plug-in source (:func:`~haptic_gym.harness.versions.controller_source`);
 records of episodes that raised are run again (the code behind a controller may have been
 fixed).
 
