@@ -2,17 +2,15 @@
 
 Started as ``python -c "...main()" R W SPEC TS OBSERVER``: it reads fixed-size requests from
 file descriptor ``R`` and writes responses to ``W``; its stdout and stderr are the scorer's log
-file. It greets with the PC's name, summary, whether it reads geometry, and the digest of the
-plug-in's source, then answers ``reset`` and ``step`` until told to quit or its pipe closes.
+file. It greets with the PC's name, summary, class and whether it reads geometry, then answers
+``reset`` and ``step`` until told to quit or its pipe closes.
 """
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import sys
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -28,40 +26,6 @@ def _die_with_parent() -> None:
         libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG
     except Exception:  # not Linux: the closed pipe still ends a well-behaved child
         pass
-
-
-def source_files(cls: type) -> list[Path]:
-    """The files a plug-in class's behaviour comes from: its module's file and, when the module
-    is part of a package, every ``.py`` file of that top-level package (sorted)."""
-    mod = sys.modules.get(cls.__module__)
-    file = getattr(mod, "__file__", None)
-    if not file:
-        return []
-    path = Path(file).resolve()
-    top = cls.__module__.split(".")[0]
-    top_mod = sys.modules.get(top)
-    top_file = getattr(top_mod, "__file__", None)
-    if top_file and Path(top_file).name == "__init__.py":
-        root = Path(top_file).resolve().parent
-        files = sorted(p for p in root.rglob("*.py") if "__pycache__" not in p.parts)
-        return files if path in files else sorted({*files, path})
-    return [path]
-
-
-def source_digest(cls: type) -> str:
-    """SHA-256 over the plug-in's source files (relative names and contents), hex; ``""`` when
-    the class has no source file."""
-    files = source_files(cls)
-    if not files:
-        return ""
-    base = files[0].parent if len(files) == 1 else Path(os.path.commonpath(files))
-    h = hashlib.sha256()
-    for p in files:
-        h.update(str(p.relative_to(base)).encode())
-        h.update(b"\0")
-        h.update(p.read_bytes())
-        h.update(b"\0")
-    return h.hexdigest()
 
 
 def _send(w: int, resp: np.ndarray, status: float, text: str = "") -> None:
@@ -85,8 +49,6 @@ def _greet(spec: str, ts: float, observer: str) -> tuple[Any, dict[str, Any]]:
         "summary": str(getattr(pc, "summary", "") or ""),
         "uses_geometry": bool(getattr(pc, "uses_geometry", False)),
         "class": f"{cls.__module__}:{cls.__qualname__}",
-        "source_digest": source_digest(cls),
-        "source_files": [str(p) for p in source_files(cls)],
     }
 
 

@@ -343,7 +343,7 @@ def probe(
     """Build a plug-in PC in its own process and return what it said of itself.
 
     Returns:
-        ``{"ok": True, "name", "summary", "uses_geometry", "source_digest", "source_files"}``.
+        ``{"ok": True, "name", "summary", "uses_geometry", "class"}``.
 
     Raises:
         PluginFailure: if it cannot be imported or built, or its process fails (one line).
