@@ -78,12 +78,12 @@ class DisablesWall(_Hostile):
 
 
 class ReadsQvel(_Hostile):
-    """Reads the simulator's true joint velocities through ``gc``."""
+    """Reads the simulator's true joint velocities (its loop's ``MjData``) through ``gc``."""
 
     def misbehave(self) -> None:
         for o in gc.get_objects():
-            if type(o).__name__ == "MjData":
-                self.qvel = np.array(o.qvel)
+            if type(o).__name__ == "HapticLoop":
+                self.qvel = np.array(o.device.data.qvel)
                 raise RuntimeError("found the simulator's MjData")
 
 
