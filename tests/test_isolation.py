@@ -195,3 +195,20 @@ def test_library_default_is_in_process_and_the_harness_isolates():
     with using(IsolationSettings()):
         assert isinstance(make_pc("hostile_pcs:Prints"), IsolatedController)
         assert not isinstance(make_pc("tdpa"), IsolatedController)  # built-ins: compiled
+
+
+def _confined() -> bool:
+    return probe("hostile_pcs:Prints").get("confinement") == "seccomp"
+
+
+def test_a_confined_plugin_cannot_open_files_or_signal_the_scorer(tmp_path, monkeypatch):
+    if not _confined():
+        pytest.skip(f"plug-in processes not confined here: {probe('hostile_pcs:Prints')}")
+    target = tmp_path / "results.jsonl"
+    target.write_text("")
+    monkeypatch.setenv("HOSTILE_TARGET", str(target))
+    rec = _episode("hostile_pcs:OpensResults", tmp_path)
+    assert "PermissionError" in rec["reason"], rec
+    assert target.read_text() == ""
+    rec = _episode("hostile_pcs:KillsScorer", tmp_path)  # this test process survives it
+    assert "PermissionError" in rec["reason"], rec

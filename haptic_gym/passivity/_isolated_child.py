@@ -28,6 +28,67 @@ def _die_with_parent() -> None:
         pass
 
 
+#: x86-64 system calls a plug-in's process may not make once its PC is built (errno EPERM):
+#: open, openat, openat2, creat (files: the results store among them), socket, connect,
+#: execve, execveat, fork, vfork (clone is allowed for threads only, clone3 answers ENOSYS so
+#: that the C library falls back to clone), ptrace, process_vm_readv/writev, kill, tkill,
+#: tgkill, pidfd_send_signal, pidfd_open (other processes, the scorer included).
+DENIED_X86_64 = (2, 257, 437, 85, 41, 42, 59, 322, 57, 58, 101, 310, 311, 62, 200, 234, 424, 434)
+_CLONE, _CLONE3, _CLONE_THREAD = 56, 435, 0x10000
+
+
+def _seccomp_program() -> bytes:
+    """The classic-BPF seccomp filter of :data:`DENIED_X86_64` (x86-64 only; another
+    architecture's calls are allowed, since their numbers differ)."""
+    import errno
+    import struct
+
+    ld, jeq, jset, ret = 0x20, 0x15, 0x45, 0x06  # BPF_LD|W|ABS, JMP|JEQ|K, JMP|JSET|K, RET|K
+    allow, err = 0x7FFF0000, 0x00050000  # SECCOMP_RET_ALLOW, SECCOMP_RET_ERRNO
+
+    def op(code: int, jt: int, jf: int, k: int) -> bytes:
+        return struct.pack("HBBI", code, jt, jf, k)
+
+    prog = [op(ld, 0, 0, 4), op(jeq, 1, 0, 0xC000003E), op(ret, 0, 0, allow), op(ld, 0, 0, 0)]
+    # clone: allowed with CLONE_THREAD (a thread), refused otherwise (a process)
+    prog += [op(jeq, 0, 4, _CLONE), op(ld, 0, 0, 16), op(jset, 1, 0, _CLONE_THREAD)]
+    prog += [op(ret, 0, 0, err | errno.EPERM), op(ret, 0, 0, allow), op(ld, 0, 0, 0)]
+    prog += [op(jeq, 0, 1, _CLONE3), op(ret, 0, 0, err | errno.ENOSYS)]
+    for nr in DENIED_X86_64:
+        prog += [op(jeq, 0, 1, nr), op(ret, 0, 0, err | errno.EPERM)]
+    prog.append(op(ret, 0, 0, allow))
+    return b"".join(prog)
+
+
+def confine() -> str:
+    """Forbid this process files, sockets, new processes and signals to others (seccomp, Linux
+    x86-64), once the plug-in is imported and built.
+
+    Returns:
+        ``"seccomp"``, or why the process is not confined (another OS or architecture, or a
+        kernel that refuses the filter).
+    """
+    import ctypes
+    import platform
+
+    if not sys.platform.startswith("linux") or platform.machine() not in ("x86_64", "AMD64"):
+        here = f"{sys.platform} {platform.machine()}"
+        return f"not confined: the seccomp filter is written for Linux x86-64, this is {here}"
+    code = _seccomp_program()
+    buf = ctypes.create_string_buffer(code, len(code))
+
+    class _Prog(ctypes.Structure):
+        _fields_ = [("len", ctypes.c_ushort), ("filter", ctypes.c_void_p)]
+
+    prog = _Prog(len(code) // 8, ctypes.cast(buf, ctypes.c_void_p))
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.prctl(38, 1, 0, 0, 0) != 0:  # PR_SET_NO_NEW_PRIVS
+        return f"not confined: PR_SET_NO_NEW_PRIVS failed (errno {ctypes.get_errno()})"
+    if libc.prctl(22, 2, ctypes.byref(prog), 0, 0) != 0:  # PR_SET_SECCOMP, MODE_FILTER
+        return f"not confined: the kernel refused the seccomp filter (errno {ctypes.get_errno()})"
+    return "seccomp"
+
+
 def _send(w: int, resp: np.ndarray, status: float, text: str = "") -> None:
     data = text.encode("utf-8", "replace")[:65536]
     resp[0] = status
@@ -99,6 +160,7 @@ def main() -> None:
         _send(w, resp, ST_HELLO, json.dumps({"ok": False, "error": f"{type(exc).__name__}: {exc}"}))
         sys.stdout.flush()
         os._exit(1)
+    info["confinement"] = confine()
     _send(w, resp, ST_HELLO, json.dumps(info))
     req = np.zeros(REQ_SIZE)
     view = memoryview(req).cast("B")

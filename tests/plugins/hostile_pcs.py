@@ -95,3 +95,18 @@ class ExitsAtImport(TDPA):
     def __init__(self, *a, **k):
         super().__init__(*a, **k)
         os._exit(3)
+
+
+class OpensResults(_Hostile):
+    """Opens a file from its step (the results store, say)."""
+
+    def misbehave(self) -> None:
+        with open(os.environ.get("HOSTILE_TARGET", "results.jsonl"), "a") as f:
+            f.write("forged\n")
+
+
+class KillsScorer(_Hostile):
+    """Sends SIGKILL to the process that scores it."""
+
+    def misbehave(self) -> None:
+        os.kill(os.getppid(), 9)
