@@ -166,24 +166,27 @@ def _run(args: argparse.Namespace) -> int:
 
         require_video("run --video")
         render = {"render_mode": "rgb_array"}
-    try:
-        env, op = make_scenario_env(
-            args.controller,
-            args.scenario,
-            device=args.device,
-            duration=args.duration,
-            observer=args.observer,
-            port=args.port,
-            sensing=args.sensing,
-            env_id=args.env,
-            **render,
-        )
-        if args.video:
-            from haptic_gym.video import EpisodeVideo
+    from haptic_gym.passivity.isolation import IsolationSettings, PluginFailure, using
 
-            env = EpisodeVideo(env, args.video)
-        trace, info = rollout(env, op, args.seed, progress=not args.json, label=args.scenario)
-    except ValueError as exc:
+    try:
+        with using(IsolationSettings()):  # a plug-in PC in its own process: stdout stays ours
+            env, op = make_scenario_env(
+                args.controller,
+                args.scenario,
+                device=args.device,
+                duration=args.duration,
+                observer=args.observer,
+                port=args.port,
+                sensing=args.sensing,
+                env_id=args.env,
+                **render,
+            )
+            if args.video:
+                from haptic_gym.video import EpisodeVideo
+
+                env = EpisodeVideo(env, args.video)
+            trace, info = rollout(env, op, args.seed, progress=not args.json, label=args.scenario)
+    except (ValueError, PluginFailure) as exc:
         print(f"haptic-gym run: error: {exc}", file=sys.stderr)
         return 2
     m = summarize(trace)
