@@ -85,6 +85,10 @@ def _bench(args: argparse.Namespace) -> int:
         return _bench_convergence(args)
     elif args.what == "analytic":
         return _bench_analytic(args)
+    elif args.what == "boundary":
+        from haptic_gym.harness.bench import bench_boundary
+
+        print(bench_boundary(n_ticks=args.ticks, seconds=args.seconds, seed=args.seed))
     return 0
 
 
@@ -267,7 +271,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = p.add_subparsers(dest="command", required=True)
     b = sub.add_parser("bench", help="speed benchmarks (ratios against a same-run baseline)")
-    b.add_argument("what", choices=["controllers", "env", "leaderboard", "convergence", "analytic"])
+    b.add_argument(
+        "what",
+        choices=["controllers", "env", "leaderboard", "convergence", "analytic", "boundary"],
+        help="boundary: the plug-in process boundary's cost per tick and per episode",
+    )
     b.add_argument(
         "--ticks",
         type=arg_int(1, MAX_BENCH_TICKS),
