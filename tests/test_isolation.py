@@ -212,3 +212,17 @@ def test_a_confined_plugin_cannot_open_files_or_signal_the_scorer(tmp_path, monk
     assert target.read_text() == ""
     rec = _episode("hostile_pcs:KillsScorer", tmp_path)  # this test process survives it
     assert "PermissionError" in rec["reason"], rec
+
+
+def test_the_example_plugin_scores_the_same_across_the_boundary(tmp_path, monkeypatch):
+    """The documented contract (``_kn``, ``name``, ``summary``) works unchanged isolated: the
+    example plug-in's episode has the same numbers in its own process as in-process."""
+    monkeypatch.syspath_prepend(
+        str(Path(__file__).parents[1] / "examples/haptic_gym_example_pc/src")
+    )
+    spec = "haptic_gym_example_pc:ClippedTDPA"
+    isolated = _episode(spec, tmp_path)
+    trusted = _episode(spec, tmp_path, mode="in-process")
+    assert isolated["error"] is None and isolated["isolation"] == "process"
+    assert isolated["metrics"]["contact_share"] > 0.0
+    _same_metrics(isolated, trusted)
