@@ -77,6 +77,23 @@ def follow_parent(parent_pid: int) -> None:
     threading.Thread(target=watch, name="haptic-gym-parent-watchdog", daemon=True).start()
 
 
+_started: Any = None  # the worker's end of the pool's "started" queue (set by _init_worker)
+
+
+def _init_worker(parent_pid: int, started: Any) -> None:
+    """A worker's initializer: follow the parent, keep the queue it reports starts on."""
+    global _started
+    follow_parent(parent_pid)
+    _started = started
+
+
+def _run_marked(i: int, ep: Mapping[str, Any], episode_fn: str | EpisodeFn | None) -> dict:
+    """:func:`run_one`, after telling the parent that episode ``i`` started in this worker."""
+    if _started is not None:
+        _started.put(i)
+    return run_one(ep, episode_fn)
+
+
 def iter_local(
     episodes: Sequence[Mapping[str, Any]],
     episode_fn: str | EpisodeFn | None,
@@ -86,8 +103,11 @@ def iter_local(
     """Run episodes in ``jobs`` spawn-context processes; yield records as they finish.
 
     ``jobs == 0`` runs them one after the other in this process. If a worker process dies
-    (a crash in native code), the pool is restarted up to ``max_restarts`` times and the
-    unfinished episodes resubmitted; after that they are yielded as transient errors.
+    (a crash in native code, or a trusted in-process plug-in that exits), only the episodes
+    that had started and not finished are suspects: each is run again alone, in a pool of
+    one, and the one that kills its worker again comes back as a transient error ("worker
+    process died"); every other episode is resubmitted as if nothing happened. A pool that
+    breaks more than ``max_restarts`` times with no suspect to blame fails what is left.
     """
     if jobs <= 0:
         for ep in episodes:
@@ -100,23 +120,29 @@ def iter_local(
             raise TypeError(
                 "episode_fn must be a module-level function (picklable) or 'module:function'"
             ) from exc
-    todo = list(episodes)
+    todo = list(range(len(episodes)))
     ctx = mp.get_context("spawn")
     restarts = 0
-    while todo:
+    solo: list[int] = []  # suspects, each to be run alone once
+    while todo or solo:
+        batch, workers = ([solo.pop(0)], 1) if solo else (todo, jobs)
+        started = ctx.SimpleQueue()
         # spawn starts the workers inside submit(): keep the one-thread settings until then
         with _single_threaded_children():
             pool = cf.ProcessPoolExecutor(
-                max_workers=min(jobs, len(todo)),
+                max_workers=min(workers, len(batch)),
                 mp_context=ctx,
-                initializer=follow_parent,
-                initargs=(os.getpid(),),
+                initializer=_init_worker,
+                initargs=(os.getpid(), started),
             )
-            futs = {pool.submit(run_one, ep, episode_fn): i for i, ep in enumerate(todo)}
-        left: set[int] = set(futs.values())
+            futs = {pool.submit(_run_marked, i, episodes[i], episode_fn): i for i in batch}
+        left: set[int] = set(batch)
+        begun: set[int] = set()
         broken = False
         try:
             for fut in cf.as_completed(futs):
+                while not started.empty():  # drained as it goes: a full pipe would block
+                    begun.add(started.get())
                 i = futs[fut]
                 try:
                     rec = fut.result()
@@ -127,10 +153,22 @@ def iter_local(
                 yield rec
         finally:
             pool.shutdown(wait=True, cancel_futures=True)
-        todo = [todo[i] for i in sorted(left)]
-        if broken and todo:
+        while not started.empty():
+            begun.add(started.get())
+        suspects = sorted(left & begun)
+        if workers == 1 and batch is not todo:  # a suspect run alone
+            if broken and left:
+                yield crash_record(
+                    episodes[batch[0]], "worker process died (BrokenProcessPool) running it alone"
+                )
+            continue
+        todo = [i for i in todo if i in left and i not in suspects]
+        if broken:
+            if suspects:
+                solo.extend(suspects)
+                continue
             restarts += 1
             if restarts > max_restarts:
-                for ep in todo:
-                    yield crash_record(ep, "worker process died (BrokenProcessPool)")
+                for i in todo:
+                    yield crash_record(episodes[i], "worker process died (BrokenProcessPool)")
                 return
