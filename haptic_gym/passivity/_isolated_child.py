@@ -147,7 +147,6 @@ def main() -> None:
         ST_BAD,
         ST_EXIT,
         ST_HELLO,
-        ST_OK,
         ST_RAISED,
     )
 
@@ -169,7 +168,8 @@ def main() -> None:
     dx_buf, held_buf = req[10:13], req[13:16]
     pull = np.zeros(3)
     has_pull = False
-    ok = np.zeros(RESP_SIZE)
+    ok = np.zeros(RESP_SIZE)  # status ST_OK (0) in slot 0
+    cmd, tail = ok[1:4], ok[4:9]
     while True:
         got = 0
         while got < need:
@@ -203,20 +203,12 @@ def main() -> None:
                     dx_buf if req[R_DX] else None,
                     held_buf if req[R_HELD] else None,
                 )
-                c = np.asarray(res.f_cmd, dtype=float).reshape(-1)
-                if c.shape != (3,):
-                    raise ValueError(f"f_cmd has shape {c.shape}, expected (3,)")
-                ok[1:4] = c
-                ok[4] = res.energy
-                ok[5] = res.dissipated
-                ok[6] = res.alpha
-                ok[7] = res.alpha_o
-                ok[8] = pc.energy
-                ok[0] = ST_OK
+                cmd[:] = res.f_cmd  # a command that is not three numbers raises here
+                tail[:] = (res.energy, res.dissipated, res.alpha, res.alpha_o, pc.energy)
                 os.write(w, ok)
             elif op == OP_RESET:
                 pc.reset(float(req[1]))
-                ok[:] = 0.0
+                ok[1:] = 0.0
                 ok[8] = pc.energy
                 os.write(w, ok)
             elif op == OP_QUIT:

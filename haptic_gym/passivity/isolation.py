@@ -391,7 +391,7 @@ class IsolatedController:
         self._n = 0
         self._t_end = math.inf
         self._first = True
-        self._res = Dissipation(np.zeros(3))
+        self._res = Dissipation(self._c.resp[1:4])  # the command is read where it lands
 
     @property
     def energy(self) -> float:
@@ -408,6 +408,7 @@ class IsolatedController:
         c = self._c
         if c.dead or c.proc.poll() is not None:
             c = self._c = _child(self.spec, self.ts, self.observer, self.settings)
+            self._res.f_cmd = c.resp[1:4]
             self._first = True
         req = self._req
         req.fill(0.0)
@@ -490,14 +491,10 @@ class IsolatedController:
         req[R_INERTIA_OP] = 0.0
         if status != ST_OK:
             self._raise(status, c, "step")
-        resp = c.resp
         res = self._res
-        res.f_cmd = resp[1:4]
-        res.energy = float(resp[4])
-        res.dissipated = float(resp[5])
-        res.alpha = float(resp[6])
-        res.alpha_o = float(resp[7])
-        self._energy = float(resp[8])
+        _, _, _, _, res.energy, res.dissipated, res.alpha, res.alpha_o, self._energy = (
+            c.resp.tolist()
+        )
         return res
 
     def dissipate(self, *args: Any, **kwargs: Any) -> Dissipation:
