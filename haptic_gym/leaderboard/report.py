@@ -241,10 +241,9 @@ def write_reports(
     md = markdown_report(scores, entry_errors, run)
     data = scores_json(scores, entry_errors, run)
     if digest is not None:  # the file as scored: `leaderboard verify` checks it against this
-        title, sep, rest = md.partition("\n\n")
         md = (
-            f"{title}{sep}Results file `{digest['file']}`: SHA-256 `{digest['sha256']}` "
-            f"({digest['lines']} lines, {digest['bytes']} bytes).\n\n{rest}"
+            md.rstrip("\n") + f"\n\nResults file `{digest['file']}`: SHA-256 "
+            f"`{digest['sha256']}` ({digest['lines']} lines, {digest['bytes']} bytes).\n"
         )
         data["results_file"] = digest
     paths["md"].write_text(md, encoding="utf-8")
