@@ -338,6 +338,49 @@ def conservatism(trace: Mapping) -> dict[str, float]:
     return {"needed_dissipation": needed, "pc_dissipated_true": done, "conservatism": cons}
 
 
+#: The names :func:`summarize` returns, in its order (``tests/test_metrics.py`` holds them to
+#: it); what a suite's scoring may name, with :data:`EPISODE_FIELDS`.
+METRIC_NAMES: tuple[str, ...] = (
+    "violation_share",
+    "violation_peak",
+    "violation_impulse",
+    "violation_impulse_j1",
+    "violation_impulse_j2",
+    "violation_impulse_j3",
+    "ref_infeasible_share",
+    "amplifying_violation_share",
+    "amplifying_violation_fraction",
+    "energy_true_min",
+    "energy_true_final",
+    "energy_obs_min",
+    "residual_share",
+    "contact_share",
+    "force_rms_error",
+    "contact_force_mean",
+    "inversion_share",
+    "contact_losses",
+    "dissipated_total",
+    "dissipation_vs_demand",
+    "dissipation_vs_limit",
+    "damping_mean",
+    "amplifying_share",
+    "penetration_peak",
+    "penetration_rms",
+    "oscillation",
+    "chatter_share",
+    "torque_jump_mean",
+    "hf_power_share",
+    "pc_tv_rate",
+    "pc_duty",
+    "needed_dissipation",
+    "pc_dissipated_true",
+    "conservatism",
+)
+#: What an episode adds to :func:`summarize`'s metrics
+#: (:func:`haptic_gym.scenarios.run_episode`).
+EPISODE_FIELDS: tuple[str, ...] = ("diverged", "ticks", "wall_time_s")
+
+
 def summarize(trace: Mapping) -> dict[str, float]:
     """All metrics of one trace, as one flat dict of floats."""
     out: dict[str, float] = {}

@@ -42,6 +42,7 @@ __all__ = [
     "check_name",
     "check_vector",
     "load_attr",
+    "os_error_line",
     "probe_address",
     "require_extra",
 ]
@@ -320,6 +321,17 @@ def probe_address(address: str, timeout: float = RAY_CONNECT_TIMEOUT_S) -> None:
         ) from None
 
 
+# ----------------------------------------------------------------------------- paths
+def os_error_line(exc: OSError, path: object = None) -> str:
+    """One line for an :class:`OSError` on a path: the path (cut to 80 characters) and the
+    system's reason, e.g. ``cannot use path '/tmp/aaa...': File name too long``."""
+    where = exc.filename if exc.filename is not None else path
+    if where is None:
+        return " ".join(str(exc).split()) or type(exc).__name__
+    reason = exc.strerror or " ".join(str(exc).split()) or type(exc).__name__
+    return f"cannot use path {_show(str(where))}: {reason}"
+
+
 # ----------------------------------------------------------------------------- argparse
 def _argtype(fn: Callable[[str], Any], label: str) -> Callable[[str], Any]:
     def conv(s: str) -> Any:
@@ -327,6 +339,8 @@ def _argtype(fn: Callable[[str], Any], label: str) -> Callable[[str], Any]:
             return fn(s)
         except ConfigError as exc:
             raise argparse.ArgumentTypeError(str(exc)) from None
+        except OSError as exc:  # a path the system refuses to look at (ENAMETOOLONG, EACCES)
+            raise argparse.ArgumentTypeError(os_error_line(exc, s)) from None
 
     conv.__name__ = label
     return conv

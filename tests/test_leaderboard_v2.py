@@ -139,8 +139,8 @@ def test_duration_variant_sets_every_episode_or_refuses(d):
         with pytest.raises(ValueError, match="duration must be a finite number of seconds > 0"):
             v0.with_duration(d)
         return
-    if d > 3600.0:
-        with pytest.raises(ValueError, match="duration must be <= 3600 s"):
+    if d > 120.0:
+        with pytest.raises(ValueError, match="duration must be <= 120 s"):
             v0.with_duration(d)
         return
     steps = d / 0.004

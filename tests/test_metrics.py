@@ -135,6 +135,11 @@ def test_summarize_is_flat_floats_and_no_contact_is_defined():
     assert s["contact_force_mean"] == 0.0 and s["oscillation"] == 0.0
 
 
+def test_metric_names_are_what_summarize_returns():
+    # METRIC_NAMES is what a suite's scoring may name (leaderboard.suite refuses the rest)
+    assert tuple(metrics.summarize(trace4())) == metrics.METRIC_NAMES
+
+
 # ---------------------------------------------------------------- chatter and conservatism
 FS = 1.0 / TS  # 5 kHz
 

@@ -23,6 +23,7 @@ from haptic_gym.validation import (
     arg_float,
     arg_int,
     arg_out_file,
+    os_error_line,
 )
 
 #: Largest ``bench --ticks`` (the inputs are drawn up front: about 120 MB at the limit).
@@ -375,6 +376,8 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except (ValueError, OSError) as exc:  # the project's refusals: one line, exit 2
         msg = " ".join(str(exc).split()) or type(exc).__name__
+        if isinstance(exc, OSError) and not isinstance(exc, PermissionError):
+            msg = os_error_line(exc)  # the path (cut short) and the reason
         kind = "refused" if isinstance(exc, PermissionError) else "error"
         print(f"haptic-gym {args.command}: {kind}: {msg}", file=sys.stderr)
         return 2

@@ -11,7 +11,13 @@ import sys
 from pathlib import Path
 
 from haptic_gym.leaderboard.runner import DEFAULT_OUT
-from haptic_gym.leaderboard.suite import DEFAULT_SUITE, MAX_DURATION_S, MAX_REFINE, SuiteError
+from haptic_gym.leaderboard.suite import (
+    DEFAULT_SUITE,
+    MAX_DURATION_S,
+    MAX_REFINE,
+    MAX_SEEDS,
+    SuiteError,
+)
 from haptic_gym.validation import ConfigError, arg_float, arg_int, arg_out_dir
 
 
@@ -23,9 +29,51 @@ def _names(text: str, flag: str = "--controllers") -> list[str]:
     return items
 
 
-#: Largest ``--seeds`` (episodes per suite entry) and ``--jobs``.
-MAX_SEEDS = 1000
+#: Largest ``--jobs`` (``--seeds``, episodes per suite entry, is capped at the suite files'
+#: ``MAX_SEEDS``).
 MAX_JOBS = 1024
+
+#: The report whose suite name says which suite a folder's reports are of.
+REPORT_JSON = "leaderboard.json"
+
+
+def reports_suite(out: Path) -> str | None:
+    """The suite (its base name, without ``+variant`` suffixes) whose reports ``out`` holds
+    (``out/leaderboard.json``'s ``suite.records_as``); ``None`` if it holds none, or none
+    that can be read."""
+    import json
+
+    path = out / REPORT_JSON
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    block = data.get("suite") if isinstance(data, dict) else None
+    if not isinstance(block, dict):
+        return None
+    name = block.get("records_as") or block.get("suite")
+    return name.split("+")[0] if isinstance(name, str) and name else None
+
+
+def check_out_suite(out: Path, suite: str, force: bool) -> None:
+    """Refuse to write ``suite``'s reports over another suite's in ``out``.
+
+    Raises:
+        ConfigError: naming the suite the folder holds and the two ways on (another
+            ``--out``, or ``--force`` to overwrite them).
+    """
+    from haptic_gym.leaderboard.suite import load_suite
+
+    held = reports_suite(out)
+    if held is None or force:
+        return
+    want = load_suite(suite, check_names=False).record_name.split("+")[0]
+    if held != want:
+        raise ConfigError(
+            f"--out {str(out)!r} holds the reports of {held}, not {want}: give another "
+            f"--out for {want} (its records would share that results.jsonl), or --force to "
+            "overwrite those reports"
+        )
 
 
 def run_cli(args: argparse.Namespace) -> int:
@@ -52,6 +100,7 @@ def run_cli(args: argparse.Namespace) -> int:
     cells = None if args.cells is None else _names(args.cells, "--cells")
     if args.address is not None and args.backend != "ray":
         raise ConfigError(f"--address {args.address!r} needs --backend ray")
+    check_out_suite(out, args.suite, args.force)
     try:
         res = run_leaderboard(
             controllers=None if args.controllers is None else _names(args.controllers),
@@ -215,6 +264,11 @@ def add_leaderboard_parser(sub: argparse._SubParsersAction) -> argparse.Argument
         help="smoke test: the suite's quick variant (0.5 s episodes, one seed)",
     )
     p.add_argument("--fresh", action="store_true", help="ignore stored results, run all again")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="write this suite's reports over another suite's in --out (refused without it)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument(

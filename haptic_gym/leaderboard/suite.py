@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from haptic_gym.harness.episode import Episode
+from haptic_gym.validation import MAX_RECORDED_SECONDS
 
 #: The suite ``haptic-gym leaderboard`` runs unless told otherwise: suite-v3, suite-v2 with four
 #: seeds a cell, so that its ranking and gate verdicts hold on both of glibc's libm paths
@@ -37,8 +38,20 @@ _ENTRY_OPTIONAL = {"note", "sensing"}
 #: Operator step of every shipped scenario (250 Hz, the agents' cards included) (s): an
 #: episode length must be a whole number of them, so ``--duration`` is checked against it.
 DURATION_STEP_S = 0.004
-#: Longest episode a suite variant may ask for (s).
-MAX_DURATION_S = 3600.0
+#: Longest episode a suite or a suite variant may ask for (s): every leaderboard episode
+#: records its trace, which the loop preallocates (``validation.MAX_RECORDED_SECONDS``).
+MAX_DURATION_S = MAX_RECORDED_SECONDS
+#: Most seeds an entry may list (``leaderboard --seeds`` has the same cap).
+MAX_SEEDS = 1000
+#: Most entries a suite file may list, and most cells (entries × sensing presets) it may expand
+#: to (suite-v2 has 22 entries, 44 cells).
+MAX_ENTRIES = 500
+MAX_CELLS = 500
+#: Most episodes a suite may plan per controller (cells × seeds).
+MAX_EPISODES = 100_000
+#: Most bootstrap resamples ``scoring.n_resamples`` may ask for: the bootstrap holds
+#: ``n_resamples × seeds`` floats at once (800 MB at this cap with 1000 seeds).
+MAX_RESAMPLES = 100_000
 #: Largest ``--refine`` factor (RK4×8 per tick is about 8× the default's cost).
 MAX_REFINE = 8
 
@@ -402,6 +415,8 @@ def validate_suite(
     raw = data.get("entries")
     if not isinstance(raw, list) or not raw:
         raise bad("'entries' must be a non-empty list")
+    if len(raw) > MAX_ENTRIES:
+        raise bad(f"'entries' must list at most {MAX_ENTRIES} entries, got {len(raw)}")
     if check_names and scenarios is None and devices is None:
         scenarios, devices = _known_names()
     axis = _sensing_list(data.get("sensing", ["ideal"]), "'sensing'", bad)
@@ -424,8 +439,13 @@ def validate_suite(
             raise bad(f"{where}: unknown device setting {dev!r}; known: {', '.join(devices)}")
         if isinstance(dur, bool) or not isinstance(dur, (int, float)) or not math.isfinite(dur):
             raise bad(f"{where}: duration_s must be a finite number of seconds, got {dur!r}")
-        if dur <= 0:
-            raise bad(f"{where}: duration_s must be > 0 s, got {dur!r}")
+        if not 0 < dur <= MAX_DURATION_S:
+            raise bad(
+                f"{where}: duration_s must be in (0, {MAX_DURATION_S:g}] s (the trace is "
+                f"preallocated), got {dur!r}"
+            )
+        if isinstance(seeds, list) and len(seeds) > MAX_SEEDS:
+            raise bad(f"{where}: seeds must list at most {MAX_SEEDS} seeds, got {len(seeds)}")
         if (
             not isinstance(seeds, list)
             or not seeds
@@ -439,6 +459,14 @@ def validate_suite(
                 raise bad(f"{where}: duplicate entry {sc}/{dev}/{sn}")
             seen.add((sc, dev, sn))
             entries.append(SuiteEntry(sc, dev, float(dur), tuple(seeds), sn))
+        if len(entries) > MAX_CELLS:
+            raise bad(f"the entries expand to more than {MAX_CELLS} cells (entries × sensing)")
+    n_eps = sum(len(x.seeds) for x in entries)
+    if n_eps > MAX_EPISODES:
+        raise bad(
+            f"the suite plans {n_eps} episodes per controller (cells × seeds), at most "
+            f"{MAX_EPISODES}"
+        )
     # the sensing axis is the outer loop: every ideal cell, then every realistic one
     order = {sn: i for i, sn in enumerate(dict.fromkeys([*axis, *(x.sensing for x in entries)]))}
     entries.sort(key=lambda x: order[x.sensing])
@@ -453,6 +481,7 @@ def validate_suite(
         check_scoring(scoring)
     except ValueError as exc:
         raise bad(f"scoring: {exc}") from None
+    _check_scoring_limits(scoring, bad)
     quick = data.get("quick", {"duration_s": 0.5, "seeds": [0]})
     if not isinstance(quick, Mapping):
         raise bad("'quick' must be an object")
@@ -474,6 +503,38 @@ def validate_suite(
         tolerances=tolerances,
         libm_chaotic=dict(chaotic),
     )
+
+
+def known_metrics() -> tuple[str, ...]:
+    """The metric names a suite's scoring may name: an episode's metrics
+    (:data:`haptic_gym.metrics.METRIC_NAMES`, :data:`~haptic_gym.metrics.EPISODE_FIELDS`) and
+    the scoring's ``failure_share``."""
+    from haptic_gym.leaderboard.scoring import FAILURE_SHARE
+    from haptic_gym.metrics import EPISODE_FIELDS, METRIC_NAMES
+
+    return (FAILURE_SHARE, *METRIC_NAMES, *EPISODE_FIELDS)
+
+
+def _check_scoring_limits(scoring: Mapping[str, Any], bad: Any) -> None:
+    """What :func:`~haptic_gym.leaderboard.scoring.check_scoring` leaves open: the size of the
+    bootstrap and the metric names (``gate``, ``aggregate``, ``ranking``, ``composite``)."""
+    nr = scoring.get("n_resamples", 9999)
+    if isinstance(nr, (int, float)) and not isinstance(nr, bool) and nr > MAX_RESAMPLES:
+        raise bad(f"scoring: n_resamples must be an int in [100, {MAX_RESAMPLES}], got {nr!r}")
+    known = known_metrics()
+    for block in ("gate", "aggregate", "ranking"):
+        items = scoring.get(block, [])
+        for i, g in enumerate(items if isinstance(items, list) else []):
+            m = g.get("metric") if isinstance(g, Mapping) else None
+            if isinstance(m, str) and m not in known:
+                raise bad(
+                    f"scoring: {block}[{i}].metric: unknown metric {m!r}; known: "
+                    + ", ".join(known)
+                )
+    comp = scoring.get("composite", {})
+    for m in comp if isinstance(comp, Mapping) else ():
+        if m not in known:
+            raise bad(f"scoring: composite: unknown metric {m!r}; known: " + ", ".join(known))
 
 
 def _sensing_list(x: Any, where: str, bad: Any) -> list[str]:
