@@ -37,8 +37,6 @@ def require_gl() -> None:
     Raises:
         ConfigError: one line naming ``MUJOCO_GL`` and what failed.
     """
-    import os
-
     import mujoco
 
     model = mujoco.MjModel.from_xml_string("<mujoco/>")
@@ -47,12 +45,43 @@ def require_gl() -> None:
             warnings.simplefilter("ignore")
             mujoco.Renderer(model, 1, 1).close()
     except Exception as exc:  # each GL backend fails with its own exception type
-        gl = os.environ.get("MUJOCO_GL", "")
-        raise ConfigError(
-            f"rendering needs an OpenGL context and MUJOCO_GL={gl!r} gives none "
-            f"({type(exc).__name__}: {' '.join(str(exc).split())[:160]}); "
-            "set MUJOCO_GL=egl without a display"
-        ) from None
+        why = f"{type(exc).__name__}: {' '.join(str(exc).split())[:160]}"
+        raise ConfigError(gl_failure(why)) from None
+
+
+def gl_failure(why: str) -> str:
+    """The one line for a failed OpenGL context: the backend MuJoCo actually uses (it reads
+    ``MUJOCO_GL`` once, at import), the error, and what to do for that backend."""
+    import os
+
+    try:
+        from mujoco.rendering.classic import gl_context
+
+        used = str(getattr(gl_context, "_MUJOCO_GL", "")).lower() or "glfw"
+    except ImportError:  # another mujoco layout: assume it read the variable as it is now
+        used = os.environ.get("MUJOCO_GL", "").lower() or "glfw"
+    now = os.environ.get("MUJOCO_GL")
+    display = bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+    if used == "egl":
+        fix = (
+            "EGL found no usable device: install libegl1 and libegl-mesa0 (Debian), or set "
+            "MUJOCO_GL=osmesa (libosmesa6)"
+        )
+    elif used == "osmesa":
+        fix = "install libosmesa6 (Debian), or set MUJOCO_GL=egl (libegl1, libegl-mesa0)"
+    elif not display:
+        fix = "there is no display: set MUJOCO_GL=egl (or osmesa)"
+    else:
+        fix = f"the display {os.environ.get('DISPLAY', '')!r} gives no context: try MUJOCO_GL=egl"
+    late = (
+        f"; MUJOCO_GL is {now!r} now but MuJoCo was imported before it was set"
+        if (now or "glfw").lower() not in (used, "1", "true", "on", "enable", "enabled")
+        else ""
+    )
+    return (
+        f"rendering needs an OpenGL context and MuJoCo's backend MUJOCO_GL={used!r} gives none "
+        f"({why}){late}: {fix}"
+    )
 
 
 def require_video(purpose: str = "--video") -> None:

@@ -213,3 +213,195 @@ def test_os_error_on_the_output_at_run_time_is_one_line(tmp_path, capsys, monkey
     line = [x for x in err.splitlines() if "error" in x]
     assert line == [f"haptic-gym leaderboard: error: cannot use path "
                     f"'{tmp_path / 'o' / 'x.md'}': No space left on device"]  # fmt: skip
+
+
+# ----------------------------------------------------------------------------- agent cards
+def card_with(tmp_path: Path, **over) -> Path:
+    from haptic_gym.operators.trained import shipped_card
+
+    card = shipped_card("adversary-norm-limited")
+    card.update(over)
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(card))
+    return path
+
+
+@pytest.mark.parametrize(
+    ("over", "needle"),
+    [
+        ({"policy": "nope"}, "policy must be an object, got 'nope'"),
+        (
+            {"observation": {"dim": 99}},
+            "observation.dim must be an integer in [13, 13], got 99",
+        ),
+        (
+            {"observation": {"center": [0.0] * 13}},
+            "observation.scale is missing: expected 13 numbers",
+        ),
+        (
+            {"observation": {"center": [0.0] * 12, "scale": [1.0] * 13}},
+            "observation.center must be 13 finite numbers, got shape (12,)",
+        ),
+        ({"algo": "dqn"}, "algo must be one of ppo, sac; got 'dqn'"),
+        (
+            {"policy": {"net_arch": [64, -1]}},
+            "policy.net_arch[1] must be an integer in [1, 4096], got -1",
+        ),
+        ({"policy": {"activation": "gelu"}}, "policy.activation must be one of tanh, relu"),
+        ({"weights": "../x.pth"}, "weights must be a file name beside the card, got '../x.pth'"),
+    ],
+    ids=["policy", "obs-dim", "obs-scale", "obs-center", "algo", "net-arch", "act", "weights"],
+)
+def test_bad_card_fields_are_one_line_naming_field_value_and_expected(tmp_path, capsys, over,
+                                                                      needle):  # fmt: skip
+    from haptic_gym.operators.trained import agent_card
+
+    path = card_with(tmp_path, **over)
+    with pytest.raises(ValueError) as info:
+        agent_card(path)
+    assert needle in str(info.value) and str(path) in str(info.value)
+    assert "\n" not in str(info.value)
+    rc = main(["eval-operator", str(path), "--seeds", "0", "--duration", "0.1"])
+    err = capsys.readouterr()
+    assert rc == 2 and err.out == ""
+    line = one_line(err.err)
+    assert line.startswith("haptic-gym eval-operator: error: ") and needle in line
+
+
+def test_a_shipped_card_with_a_bad_field_is_still_listed_and_named_on_load(tmp_path) -> None:
+    # list_agents checks the format only, so a broken card is not silently dropped
+    from haptic_gym.operators import trained
+
+    path = card_with(tmp_path, policy="nope")
+    assert trained._is_card(path)
+    with pytest.raises(ValueError, match="policy must be an object"):
+        trained.load_operator(path)
+
+
+# ----------------------------------------------------------------------------- run, --version
+def test_version_prints_the_package_version(capsys) -> None:
+    import importlib.metadata
+
+    import haptic_gym
+
+    with pytest.raises(SystemExit) as info:
+        main(["--version"])
+    assert info.value.code == 0
+    assert capsys.readouterr().out == f"haptic-gym {haptic_gym.__version__}\n"
+    assert importlib.metadata.version("haptic-gym") == haptic_gym.__version__  # pyproject's
+
+
+def test_run_defaults_to_the_envs_controller() -> None:
+    from haptic_gym.cli import build_parser
+    from haptic_gym.envs import DEFAULT_CONTROLLER
+    from haptic_gym.envs.config import default_config
+
+    args = build_parser().parse_args(["run"])
+    assert args.controller == DEFAULT_CONTROLLER == "prioritized-active-set"
+    # what gym.make("HapticWall-v0") and ("HapticSlider-v0") run unless told otherwise
+    assert default_config("delta").controller == default_config("slider").controller
+    assert default_config().controller == DEFAULT_CONTROLLER
+
+
+# ----------------------------------------------------------------------------- zwidth --env
+@pytest.mark.parametrize("command", ["zwidth", "spectrum"])
+@pytest.mark.parametrize(
+    ("value", "needle"),
+    [
+        ("weak-j2", "--env 'weak-j2' is a motor preset (what --device names in the other "
+                    "commands), not an env id; env ids: HapticWall-v0, HapticSlider-v0"),
+        ("nope-v9", "--env must be an env id (HapticWall-v0, HapticSlider-v0, or a registered "
+                    "one), got 'nope-v9'"),
+    ],
+)  # fmt: skip
+def test_zwidth_env_takes_env_ids_only(tmp_path, capsys, command, value, needle) -> None:
+    out = tmp_path / ("z" if command == "zwidth" else "s.png")
+    argv = [command, "--controllers", "tdpa", "--env", value, "--out", str(out)]
+    if command == "zwidth":
+        argv += ["--grid", "2x2", "--jobs", "0", "--no-progress"]
+    assert main(argv) == 2
+    err = capsys.readouterr()
+    assert needle in one_line(err.err) and err.out == ""
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_zwidth_refuses_device(tmp_path, capsys) -> None:
+    argv = ["zwidth", "--controllers", "tdpa", "--device", "weak-j2", "--grid", "2x2",
+            "--jobs", "0", "--out", str(tmp_path / "z")]  # fmt: skip
+    assert main(argv) == 2
+    line = one_line(capsys.readouterr().err)
+    assert "--device 'weak-j2': zwidth takes the env id (such as HapticWall-v0) as --env" in line
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_run_zwidth_refuses_a_bad_env_before_any_point(tmp_path) -> None:
+    from haptic_gym.studies.zwidth.sweep import run_zwidth
+
+    with pytest.raises(ValueError, match="env 'equal' is a motor preset"):
+        run_zwidth(["tdpa"], grid=(2, 2), env="equal", out=tmp_path / "z", jobs=0)
+    assert list(tmp_path.iterdir()) == []
+
+
+# ----------------------------------------------------------------------------- OpenGL
+def test_gl_backend_is_chosen_only_headless_and_unset(monkeypatch) -> None:
+    import ctypes
+
+    from haptic_gym.validation import choose_gl_backend
+
+    assert choose_gl_backend({"MUJOCO_GL": "glfw"}) is None  # the user's choice stays
+    assert choose_gl_backend({"DISPLAY": ":0"}) is None  # a display: GLFW works
+    loads = {"libOSMesa.so.8"}
+
+    def fake_cdll(name, *a, **k):
+        if name not in loads:
+            raise OSError(f"{name}: cannot open shared object file")
+
+    monkeypatch.setattr(ctypes, "CDLL", fake_cdll)
+    env: dict[str, str] = {}
+    assert choose_gl_backend(env) == "osmesa" and env == {"MUJOCO_GL": "osmesa"}  # no EGL
+    loads.add("libEGL.so.1")
+    env = {}
+    assert choose_gl_backend(env) == "egl" and env == {"MUJOCO_GL": "egl"}
+    loads.clear()
+    env = {}
+    assert choose_gl_backend(env) is None and env == {}  # neither: left to MuJoCo's default
+
+
+def test_the_cli_sets_the_backend_before_mujoco_is_imported(tmp_path) -> None:
+    # a fresh process without MUJOCO_GL or a display: importing the CLI and then anything that
+    # imports MuJoCo leaves MuJoCo on a headless backend
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "DISPLAY",
+                                                             "WAYLAND_DISPLAY")}  # fmt: skip
+    code = (
+        "import sys, haptic_gym.cli; assert 'mujoco' not in sys.modules; "
+        "import haptic_gym.loop.core; "
+        "from mujoco.rendering.classic import gl_context as g; print(g._MUJOCO_GL)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                         text=True, check=True, cwd=tmp_path).stdout.split()  # fmt: skip
+    assert out[-1] in ("egl", "osmesa")
+
+
+def test_gl_failure_names_the_backend_mujoco_uses_and_what_to_do(monkeypatch) -> None:
+    mujoco = pytest.importorskip("mujoco")
+    from mujoco.rendering.classic import gl_context
+
+    from haptic_gym.video import gl_failure
+
+    monkeypatch.setattr(gl_context, "_MUJOCO_GL", "egl")
+    monkeypatch.setenv("MUJOCO_GL", "egl")
+    msg = gl_failure("FatalError: no device")
+    assert "MUJOCO_GL='egl' gives none (FatalError: no device)" in msg
+    assert "libegl1" in msg and "MUJOCO_GL=osmesa" in msg and "imported before" not in msg
+    # the variable set after MuJoCo was imported: said so, not "set MUJOCO_GL=egl"
+    monkeypatch.setattr(gl_context, "_MUJOCO_GL", "")
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    msg = gl_failure("FatalError: x")
+    assert "MUJOCO_GL='glfw' gives none" in msg
+    assert "MUJOCO_GL is 'egl' now but MuJoCo was imported before it was set" in msg
+    assert "\n" not in msg and mujoco

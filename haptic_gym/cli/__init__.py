@@ -18,6 +18,8 @@ import sys
 import warnings
 from typing import NoReturn
 
+from haptic_gym import __version__
+from haptic_gym.envs import DEFAULT_CONTROLLER, ENV_DEVICES, ENV_ID
 from haptic_gym.validation import (
     MAX_RECORDED_SECONDS,
     arg_float,
@@ -263,6 +265,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Benchmark for haptic stabilizers.",
         catalog=True,
     )
+    p.add_argument(
+        "--version", action="version", version=f"haptic-gym {__version__}", help="print the version"
+    )
     sub = p.add_subparsers(dest="command", required=True)
     b = sub.add_parser("bench", help="speed benchmarks (ratios against a same-run baseline)")
     b.add_argument("what", choices=["controllers", "env", "leaderboard", "convergence", "analytic"])
@@ -302,7 +307,11 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--figure", default=None, help="analytic: draw the boundaries into this PNG")
     b.set_defaults(func=_bench)
     r = sub.add_parser("run", help="run one scenario episode and print its metrics", catalog=True)
-    r.add_argument("--controller", default="prioritized-box", help="PC name or pkg.mod:Class")
+    r.add_argument(
+        "--controller",
+        default=DEFAULT_CONTROLLER,
+        help=f"PC name or pkg.mod:Class (default: the env's, {DEFAULT_CONTROLLER})",
+    )
     r.add_argument("--scenario", default="approach-hold")
     r.add_argument("--seed", type=arg_int(0, MAX_SEED), default=0)
     r.add_argument("--device", default=None, help="motor preset (default: the scenario's)")
@@ -317,8 +326,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--sensing", default="ideal", choices=["ideal", "realistic"])
     r.add_argument(
         "--env",
-        default="HapticWall-v0",
-        choices=["HapticWall-v0", "HapticSlider-v0"],
+        default=ENV_ID,
+        choices=list(ENV_DEVICES),
         help="the device: the Delta (default) or the 1-DoF slider",
     )
     r.add_argument(

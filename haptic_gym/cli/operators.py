@@ -135,7 +135,7 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _eval(args: argparse.Namespace) -> int:
-    from haptic_gym.operators.trained import load_operator
+    from haptic_gym.operators.trained import agent_card, load_operator
     from haptic_gym.operators.training import evaluate_operator
     from haptic_gym.scenarios import AGENT_PREFIX, scenario_names
 
@@ -156,6 +156,8 @@ def _eval(args: argparse.Namespace) -> int:
         raise ConfigError(
             f"--write-card needs a shipped agent, got {args.operator!r} (a scenario or a file)"
         )
+    if name not in known and Path(name).suffix == ".json":
+        agent_card(name)  # a bad card field is named in one line, with or without the extra
     if name not in known or name.startswith(AGENT_PREFIX):
         require_extra("rl", "eval-operator of a trained agent or checkpoint")
     out = {}

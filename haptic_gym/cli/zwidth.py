@@ -12,6 +12,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from haptic_gym.envs import check_env_id
 from haptic_gym.studies.zwidth.grid import (
     DEFAULT_B_RANGE,
     DEFAULT_ENV,
@@ -62,6 +63,7 @@ def run_zwidth_cli(args: argparse.Namespace) -> int:
     from haptic_gym.studies.zwidth.sweep import run_zwidth, write_reports
 
     refuse_device(getattr(args, "refused_device", None))
+    check_env_id(args.env)
     grid = parse_grid(args.grid)
     k_range = parse_range("--k-range", args.k_range, positive=True)
     b_range = parse_range("--b-range", args.b_range)
@@ -102,6 +104,7 @@ def run_spectrum_cli(args: argparse.Namespace) -> int:
     """Write the force-spectrum figure of each PC on one cell and print each share > 100 Hz."""
     from haptic_gym.studies.zwidth.spectrum import force_spectra, write_spectrum_figure
 
+    check_env_id(args.env)
     spectra = force_spectra(
         _names(args.controllers),
         stiffness=args.k,

@@ -47,18 +47,11 @@ from __future__ import annotations
 
 import importlib.resources
 import math
-import os
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
+import mujoco  # MUJOCO_GL is chosen before this by haptic_gym/__init__.py (choose_gl_backend)
 import numpy as np
-
-if "MUJOCO_GL" not in os.environ and not (
-    os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
-):  # headless: EGL works with nothing extra on these machines (FACTS)
-    os.environ["MUJOCO_GL"] = "egl"
-
-import mujoco
 
 from haptic_gym.device.kinematics import (
     DeltaKinematics,

@@ -45,7 +45,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-# mujoco through the Delta's model module, which picks the headless MUJOCO_GL before importing it
+# mujoco through the Delta's model module (the headless MUJOCO_GL is picked by haptic_gym/__init__)
 from haptic_gym.device.model import PhysicsSettings, mujoco
 
 if TYPE_CHECKING:

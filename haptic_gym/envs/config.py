@@ -23,6 +23,7 @@ from typing import Any, ClassVar
 
 from haptic_gym.device.actuators import TAU_MAX
 from haptic_gym.device.slider import SLIDER_DAMPING, SLIDER_FORCE_MAX, SLIDER_MASS
+from haptic_gym.envs import DEFAULT_CONTROLLER as _DEFAULT_CONTROLLER
 from haptic_gym.loop import DEFAULT_INTEGRATOR, DEFAULT_SUBSTEPS, LOOP_RATE
 from haptic_gym.validation import ConfigError
 from haptic_gym.world.wall import PAPER_DAMPING, PAPER_STIFFNESS
@@ -38,9 +39,9 @@ __all__ = [
     "default_config",
 ]
 
-#: Default stabilizer: our prioritized-active-set (first on the leaderboard under both sensing
-#: presets: no limit violation, no pull in the wall's frame; README, "The leaderboard").
-DEFAULT_CONTROLLER = "prioritized-active-set"
+#: Default stabilizer (defined in ``haptic_gym.envs``, which imports nothing, so that the
+#: command line reads it without loading the loop).
+DEFAULT_CONTROLLER = _DEFAULT_CONTROLLER
 
 
 class UnknownSettingError(ConfigError, TypeError):

@@ -35,7 +35,15 @@ from typing import Any
 
 import numpy as np
 
-from haptic_gym.validation import ConfigError, check_name, require_extra
+from haptic_gym.validation import (
+    ConfigError,
+    check_choice,
+    check_float,
+    check_int,
+    check_name,
+    check_vector,
+    require_extra,
+)
 
 __all__ = [
     "CARD_FORMAT",
@@ -45,6 +53,7 @@ __all__ = [
     "UnsafeCheckpointError",
     "UnsafeCheckpointWarning",
     "agent_card",
+    "check_card",
     "export_agent",
     "list_agents",
     "load_agent",
@@ -324,13 +333,103 @@ def policy_spec(policy: Any) -> dict[str, Any]:
 
 
 def agent_card(path: str | Path) -> dict[str, Any]:
-    """Read and check a model card.
+    """Read and check a model card (:func:`check_card`).
 
     Raises:
         ValueError: if the file is not a card of :data:`CARD_FORMAT` (a zip archive renamed
-            ``.json``, bytes that are not UTF-8 JSON, or JSON of another format), one line.
+            ``.json``, bytes that are not UTF-8 JSON, or JSON of another format), or a field
+            is unusable, one line.
         OSError: if the file cannot be read.
     """
+    card = _read_card(path)
+    check_card(card, str(path))
+    return card
+
+
+#: Largest hidden layer a card may ask for, and most hidden layers.
+MAX_LAYER_WIDTH = 4096
+MAX_LAYERS = 16
+
+
+def check_card(card: Mapping[str, Any], source: str = "card") -> None:
+    """Check the fields of a model card that loading reads, before anything is built.
+
+    ``algo`` (``ppo``/``sac``), ``policy`` (an object: ``net_arch`` a list of 1 to
+    :data:`MAX_LAYERS` widths in 1..:data:`MAX_LAYER_WIDTH`, ``activation`` one of tanh, relu,
+    ``log_std_init`` a finite number), ``observation`` (an object: ``center`` and ``scale``
+    :data:`~haptic_gym.envs.observation.OBS_SIZE` finite numbers each, scales > 0, and a
+    ``dim`` if given equal to that size), ``weights`` (a file name beside the card) and ``env``
+    (an object; ``episode_seconds`` and ``operator_rate`` positive numbers, ``device`` a
+    name).
+
+    Raises:
+        ConfigError: one line naming the card, the field, the bad value and what was expected.
+    """
+    from haptic_gym.envs.observation import OBS_SIZE
+
+    def field(name: str, fn, *a, **k):
+        try:
+            return fn(name, *a, **k)
+        except ConfigError as exc:
+            raise ConfigError(f"{source}: {exc}") from None
+
+    def obj(name: str, value: Any) -> Mapping[str, Any]:
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"{source}: {name} must be an object, got {_show(value)}")
+        return value
+
+    field("algo", check_choice, card.get("algo"), ("ppo", "sac"))
+    pol = obj("policy", card.get("policy", {}))
+    arch = pol.get("net_arch", [64, 64])
+    if not isinstance(arch, list) or not 1 <= len(arch) <= MAX_LAYERS:
+        raise ConfigError(
+            f"{source}: policy.net_arch must be a list of 1 to {MAX_LAYERS} layer widths, "
+            f"got {_show(arch)}"
+        )
+    for i, w in enumerate(arch):
+        field(f"policy.net_arch[{i}]", check_int, w, lo=1, hi=MAX_LAYER_WIDTH)
+    field("policy.activation", check_choice, pol.get("activation", "tanh"), _ACTIVATIONS)
+    if "log_std_init" in pol:
+        field("policy.log_std_init", check_float, pol["log_std_init"], lo=-20.0, hi=20.0)
+    obs = obj("observation", card.get("observation"))
+    if "dim" in obs:
+        field("observation.dim", check_int, obs["dim"], lo=OBS_SIZE, hi=OBS_SIZE)
+    for key in ("center", "scale"):
+        if key not in obs:
+            raise ConfigError(
+                f"{source}: observation.{key} is missing: expected {OBS_SIZE} numbers "
+                f"(the {OBS_SIZE} entries of a HapticWall-v0 observation)"
+            )
+        v = field(f"observation.{key}", check_vector, obs[key], OBS_SIZE)
+        if key == "scale" and not (v > 0).all():
+            raise ConfigError(
+                f"{source}: observation.scale must be {OBS_SIZE} numbers > 0, got {_show(obs[key])}"
+            )
+    weights = card.get("weights")
+    if weights is not None and (
+        not isinstance(weights, str) or not weights or Path(weights).name != weights
+    ):
+        raise ConfigError(
+            f"{source}: weights must be a file name beside the card, got {_show(weights)}"
+        )
+    env = obj("env", card.get("env", {}))
+    if "episode_seconds" in env:
+        field("env.episode_seconds", check_float, env["episode_seconds"], lo=0.0, lo_open=True)
+    if "operator_rate" in env:
+        field("env.operator_rate", check_float, env["operator_rate"], lo=0.0, lo_open=True)
+    if "device" in env and not isinstance(env["device"], str):
+        raise ConfigError(
+            f"{source}: env.device must be a device setting name, got {env['device']!r}"
+        )
+
+
+def _show(value: Any) -> str:
+    s = repr(value).replace("\n", " ")
+    return s if len(s) <= 80 else s[:77] + "..."
+
+
+def _read_card(path: str | Path) -> dict[str, Any]:
+    """A card's JSON, checked to be of :data:`CARD_FORMAT` only (fields unchecked)."""
     p = Path(path)
     raw = p.read_bytes()
     if raw[:4] == b"PK\x03\x04":
@@ -385,8 +484,8 @@ def _load_weights(weights: Path) -> Any:
 
 
 def _load_safe(card_path: Path, num_threads: int | None) -> TrainedOperator:
+    card = agent_card(card_path)  # a bad field is named first, with or without the extra
     require_extra("rl", "loading a trained agent")
-    card = agent_card(card_path)
     weights = card_path.with_name(card.get("weights", card_path.stem + ".pth"))
     if not weights.is_file():
         raise FileNotFoundError(f"{card_path}: weights file {weights.name} is missing")
@@ -475,8 +574,9 @@ def load_operator(
 
 
 def _is_card(path: Path) -> bool:
+    """A card of our format (a card with a bad field is still one: loading it says which)."""
     try:
-        agent_card(path)
+        _read_card(path)
     except (ValueError, OSError):
         return False
     return True

@@ -285,6 +285,9 @@ def run_zwidth(
         raise ValueError(
             f"velocity estimator must be one of {', '.join(VELOCITY_ESTIMATORS)}, got {velocity!r}"
         )
+    from haptic_gym.envs import check_env_id
+
+    check_env_id(env, "env")
     ks, bs = axes(grid, k_range, b_range)
     eps = plan(names, ks, bs, rate, velocity, env, seed)
     versions = package_versions(episode_fn)
