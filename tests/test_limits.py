@@ -64,11 +64,11 @@ def entry(**over) -> dict:
         ),
         (
             {"entries": [entry(duration_s=1e9)]},
-            rf"entries\[0\]: duration_s must be in \(0, {MAX_DURATION_S:g}\] s .*got 1000000000",
+            rf"entries\[0\]: duration_s must be > 0 and <= {MAX_DURATION_S:g} s .*got 1000000000",
         ),
         (
             {"entries": [entry(duration_s=MAX_DURATION_S + 0.004)]},
-            rf"duration_s must be in \(0, {MAX_DURATION_S:g}\] s",
+            rf"duration_s must be > 0 and <= {MAX_DURATION_S:g} s",
         ),
         (
             {"entries": [entry(seeds=[i]) for i in range(MAX_ENTRIES + 1)]},
@@ -141,7 +141,7 @@ def test_the_limits_themselves_are_accepted() -> None:
     [
         ({"entries": [entry(seeds=list(range(100_000)))]}, "at most 1000 seeds"),
         ({"scoring": {"n_resamples": 10**12}}, "n_resamples must be an int in [100, 100000]"),
-        ({"entries": [entry(duration_s=1e9)]}, "duration_s must be in (0, 120] s"),
+        ({"entries": [entry(duration_s=1e9)]}, "duration_s must be > 0 and <= 120 s"),
         (
             {"scoring": {"aggregate": [{"metric": "no_such_metric", "better": "lower"}]}},
             "unknown metric 'no_such_metric'; known: failure_share",

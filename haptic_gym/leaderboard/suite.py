@@ -441,7 +441,7 @@ def validate_suite(
             raise bad(f"{where}: duration_s must be a finite number of seconds, got {dur!r}")
         if not 0 < dur <= MAX_DURATION_S:
             raise bad(
-                f"{where}: duration_s must be in (0, {MAX_DURATION_S:g}] s (the trace is "
+                f"{where}: duration_s must be > 0 and <= {MAX_DURATION_S:g} s (the trace is "
                 f"preallocated), got {dur!r}"
             )
         if isinstance(seeds, list) and len(seeds) > MAX_SEEDS:
