@@ -9,7 +9,7 @@ __version__ = "0.1.0"
 
 # Before any module of ours imports MuJoCo, which reads MUJOCO_GL once: on a Linux machine
 # without a display and without MUJOCO_GL, egl (else osmesa), so that rendering works headless.
-from haptic_gym.validation import choose_gl_backend as _choose_gl_backend
+from haptic_gym.envs import choose_gl_backend as _choose_gl_backend
 
 _choose_gl_backend()
 

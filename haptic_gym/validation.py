@@ -41,7 +41,6 @@ __all__ = [
     "check_int",
     "check_name",
     "check_vector",
-    "choose_gl_backend",
     "load_attr",
     "os_error_line",
     "probe_address",
@@ -320,48 +319,6 @@ def probe_address(address: str, timeout: float = RAY_CONNECT_TIMEOUT_S) -> None:
         raise ConfigError(
             f"cannot reach the Ray cluster at {address!r} within {timeout:g} s: {exc}"
         ) from None
-
-
-# ----------------------------------------------------------------------------- OpenGL
-#: The headless OpenGL backends :func:`choose_gl_backend` tries, in order, with the shared
-#: libraries each needs (Debian: ``libegl1`` + ``libegl-mesa0``; ``libosmesa6``).
-HEADLESS_GL: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("egl", ("libEGL.so.1", "libEGL.so")),
-    ("osmesa", ("libOSMesa.so.8", "libOSMesa.so.6", "libOSMesa.so")),
-)
-
-
-def choose_gl_backend(environ: Any = None) -> str | None:
-    """Set ``MUJOCO_GL`` on a Linux machine without a display when it is unset.
-
-    MuJoCo reads ``MUJOCO_GL`` once, when ``mujoco`` is imported, and its default (GLFW)
-    needs a display; so this must run before ``mujoco`` is imported anywhere in the process
-    (``haptic_gym/__init__.py`` calls it, before any module of ours imports MuJoCo). It picks
-    ``egl`` if ``libEGL`` loads, else ``osmesa`` if ``libOSMesa`` does (a ``dlopen`` each, no
-    context is made). A value already set, a display (``DISPLAY``, ``WAYLAND_DISPLAY``) or
-    another system leaves everything as it is.
-
-    Returns:
-        The backend set, or ``None`` if nothing was set.
-    """
-    import ctypes
-    import os
-    import sys
-
-    env = os.environ if environ is None else environ
-    if not sys.platform.startswith("linux") or "MUJOCO_GL" in env:
-        return None
-    if env.get("DISPLAY") or env.get("WAYLAND_DISPLAY"):
-        return None
-    for backend, libs in HEADLESS_GL:
-        for lib in libs:
-            try:
-                ctypes.CDLL(lib)
-            except OSError:
-                continue
-            env["MUJOCO_GL"] = backend
-            return backend
-    return None
 
 
 # ----------------------------------------------------------------------------- paths

@@ -733,6 +733,6 @@ def test_checker_catches_an_eager_env_import_in_the_real_package(sources):
     bad = eager_violations(import_edges(mutated))
     (hit,) = [b for b in bad if b.startswith("importing haptic_gym.passivity (layer ")]
     assert "runs haptic_gym.envs.haptic_wall (layer 'envs')" in hit
-    assert "haptic_gym (line 15) imports haptic_gym.envs -> " in hit
+    assert "haptic_gym (line 12) imports haptic_gym.envs -> " in hit
     assert "haptic_gym.envs (line 1) imports haptic_gym.envs.haptic_wall" in hit
     assert "haptic_gym.device.model" in hit  # the rest it would load: the model, MuJoCo

@@ -293,8 +293,8 @@ def test_version_prints_the_package_version(capsys) -> None:
 
 def test_run_defaults_to_the_envs_controller() -> None:
     from haptic_gym.cli import build_parser
-    from haptic_gym.envs import DEFAULT_CONTROLLER
     from haptic_gym.envs.config import default_config
+    from haptic_gym.envs.defaults import DEFAULT_CONTROLLER
 
     args = build_parser().parse_args(["run"])
     assert args.controller == DEFAULT_CONTROLLER == "prioritized-active-set"
@@ -346,7 +346,7 @@ def test_run_zwidth_refuses_a_bad_env_before_any_point(tmp_path) -> None:
 def test_gl_backend_is_chosen_only_headless_and_unset(monkeypatch) -> None:
     import ctypes
 
-    from haptic_gym.validation import choose_gl_backend
+    from haptic_gym.envs import choose_gl_backend
 
     assert choose_gl_backend({"MUJOCO_GL": "glfw"}) is None  # the user's choice stays
     assert choose_gl_backend({"DISPLAY": ":0"}) is None  # a display: GLFW works

@@ -19,7 +19,8 @@ import warnings
 from typing import NoReturn
 
 from haptic_gym import __version__
-from haptic_gym.envs import DEFAULT_CONTROLLER, ENV_DEVICES, ENV_ID
+from haptic_gym.envs import ENV_DEVICES, ENV_ID
+from haptic_gym.envs.defaults import DEFAULT_CONTROLLER
 from haptic_gym.validation import (
     MAX_RECORDED_SECONDS,
     arg_float,

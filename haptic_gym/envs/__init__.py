@@ -12,10 +12,6 @@ ENV_ID = "HapticWall-v0"
 SLIDER_ENV_ID = "HapticSlider-v0"
 #: The device kind each env id configures.
 ENV_DEVICES = {ENV_ID: "delta", SLIDER_ENV_ID: "slider"}
-#: The stabilizer an env runs unless told otherwise (``gym.make``, ``haptic-gym run``): our
-#: prioritized-active-set (first on the leaderboard under both sensing presets: no limit
-#: violation, no pull in the wall's frame; README, "The leaderboard").
-DEFAULT_CONTROLLER = "prioritized-active-set"
 
 
 def register_envs() -> None:
@@ -55,3 +51,45 @@ def check_env_id(value: object, option: str = "--env") -> str:
             f"not an env id; env ids: {ids}"
         )
     raise ConfigError(f"{option} must be an env id ({ids}, or a registered one), got {value!r}")
+
+
+#: The headless OpenGL backends :func:`choose_gl_backend` tries, in order, with the shared
+#: libraries each needs (Debian: ``libegl1`` + ``libegl-mesa0``; ``libosmesa6``).
+HEADLESS_GL: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("egl", ("libEGL.so.1", "libEGL.so")),
+    ("osmesa", ("libOSMesa.so.8", "libOSMesa.so.6", "libOSMesa.so")),
+)
+
+
+def choose_gl_backend(environ: dict | None = None) -> str | None:
+    """Set ``MUJOCO_GL`` on a Linux machine without a display when it is unset.
+
+    MuJoCo reads ``MUJOCO_GL`` once, when ``mujoco`` is imported, and its default (GLFW)
+    needs a display; so this must run before ``mujoco`` is imported anywhere in the process
+    (``haptic_gym/__init__.py`` calls it, before any module of ours imports MuJoCo; this
+    module imports nothing at import time, so the root may call it first). It picks
+    ``egl`` if ``libEGL`` loads, else ``osmesa`` if ``libOSMesa`` does (a ``dlopen`` each, no
+    context is made). A value already set, a display (``DISPLAY``, ``WAYLAND_DISPLAY``) or
+    another system leaves everything as it is.
+
+    Returns:
+        The backend set, or ``None`` if nothing was set.
+    """
+    import ctypes
+    import os
+    import sys
+
+    env = os.environ if environ is None else environ
+    if not sys.platform.startswith("linux") or "MUJOCO_GL" in env:
+        return None
+    if env.get("DISPLAY") or env.get("WAYLAND_DISPLAY"):
+        return None
+    for backend, libs in HEADLESS_GL:
+        for lib in libs:
+            try:
+                ctypes.CDLL(lib)
+            except OSError:
+                continue
+            env["MUJOCO_GL"] = backend
+            return backend
+    return None

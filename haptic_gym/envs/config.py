@@ -23,7 +23,7 @@ from typing import Any, ClassVar
 
 from haptic_gym.device.actuators import TAU_MAX
 from haptic_gym.device.slider import SLIDER_DAMPING, SLIDER_FORCE_MAX, SLIDER_MASS
-from haptic_gym.envs import DEFAULT_CONTROLLER as _DEFAULT_CONTROLLER
+from haptic_gym.envs.defaults import DEFAULT_CONTROLLER as _DEFAULT_CONTROLLER
 from haptic_gym.loop import DEFAULT_INTEGRATOR, DEFAULT_SUBSTEPS, LOOP_RATE
 from haptic_gym.validation import ConfigError
 from haptic_gym.world.wall import PAPER_DAMPING, PAPER_STIFFNESS
@@ -39,8 +39,8 @@ __all__ = [
     "default_config",
 ]
 
-#: Default stabilizer (defined in ``haptic_gym.envs``, which imports nothing, so that the
-#: command line reads it without loading the loop).
+#: Default stabilizer (defined in ``haptic_gym.envs.defaults``, which imports nothing, so
+#: that the command line reads it without loading the loop).
 DEFAULT_CONTROLLER = _DEFAULT_CONTROLLER
 
 

@@ -37,7 +37,7 @@ from haptic_gym.envs.observation import (
     Readout,
 )
 from haptic_gym.envs.physics import PHYSICS, build_loop, make_pc
-from haptic_gym.envs.rendering import EnvView, has_display, render_modes
+from haptic_gym.envs.rendering import EnvView, drop_import_tracebacks, has_display, render_modes
 from haptic_gym.envs.task import (
     COST_TERMS,
     DEFAULT_REWARD_WEIGHTS,
@@ -246,6 +246,9 @@ class HapticWallEnv(gym.Env):
         self._readout = Readout()
         self._steps = 0
         self._view = EnvView(cfg.render_mode, cfg.width, cfg.height) if cfg.render_mode else None
+        # the first env of a process imported MuJoCo (and PyOpenGL under EGL) inside gym.make:
+        # a traceback PyOpenGL keeps would hold make's frame, and so this env, for good
+        drop_import_tracebacks()
 
     # ------------------------------------------------------------------ controller
     @property

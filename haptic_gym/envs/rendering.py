@@ -23,9 +23,11 @@ __all__ = [
     "EnvView",
     "FrameRenderer",
     "copy_pose",
+    "drop_import_tracebacks",
     "has_display",
     "outline_points",
     "project",
+    "release_heap",
     "render_modes",
     "shown_geoms",
 ]
@@ -161,10 +163,69 @@ class FrameRenderer:
         return self._renderer.render()
 
     def close(self) -> None:
-        """Release the GL context (safe to call twice)."""
+        """Release the GL context and give the heap it used back (safe to call twice)."""
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+            release_heap()
+
+
+#: ``(module, attribute)`` of exceptions that libraries keep from an optional import that
+#: failed. The exception's traceback holds every frame of the import, and those frames their
+#: locals: PyOpenGL (imported by MuJoCo's EGL and OSMesa backends) keeps the
+#: ``ModuleNotFoundError`` of ``OpenGL_accelerate``, and when that import ran inside
+#: ``gym.make`` (the first env of a process imports MuJoCo), ``make``'s frame, and through it
+#: that first env (its model, loop, trace buffer), stayed alive for the life of the process.
+IMPORT_ERRORS_KEPT: tuple[tuple[str, str], ...] = (("OpenGL._dispatch", "_IMPORT_ERROR"),)
+
+
+def drop_import_tracebacks() -> int:
+    """Cut the tracebacks of :data:`IMPORT_ERRORS_KEPT` (the exceptions and their messages
+    stay), so that the frames of the import that failed, and what they held, can be freed.
+
+    Returns:
+        How many tracebacks were cut.
+    """
+    import sys
+
+    n = 0
+    for mod_name, attr in IMPORT_ERRORS_KEPT:
+        err = getattr(sys.modules.get(mod_name), attr, None)
+        while isinstance(err, BaseException):
+            if err.__traceback__ is not None:
+                err.__traceback__ = None
+                n += 1
+            err = err.__context__
+    return n
+
+
+def release_heap() -> bool:
+    """Return the C heap's free pages to the system (glibc's ``malloc_trim(0)``).
+
+    A software GL context (Mesa's llvmpipe, what EGL and OSMesa give on a machine without a
+    GPU) runs its own threads, each with its own malloc arena; what they free when the
+    context is destroyed stays in those arenas, so every renderer made and closed left the
+    process a few hundred kB to ~2 MB larger (``tests/test_render_memory.py``). Trimming
+    after a close gives it back. Without glibc this does nothing.
+
+    Returns:
+        Whether the heap was trimmed.
+    """
+    global _MALLOC_TRIM
+    if _MALLOC_TRIM is None:
+        import ctypes
+
+        try:
+            _MALLOC_TRIM = ctypes.CDLL(None).malloc_trim
+        except (OSError, AttributeError):  # not glibc (musl, macOS)
+            _MALLOC_TRIM = False
+    if not _MALLOC_TRIM:
+        return False
+    _MALLOC_TRIM(0)
+    return True
+
+
+_MALLOC_TRIM = None
 
 
 def has_display() -> bool:
@@ -199,6 +260,7 @@ class EnvView:
         if self.mode == "rgb_array":
             if self._renderer is None:
                 self._renderer = FrameRenderer(model, self.width, self.height)
+                drop_import_tracebacks()  # the GL backend may have been imported just now
             return self._renderer.render(data)
         if self._viewer is None:
             import mujoco.viewer
