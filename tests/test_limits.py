@@ -232,7 +232,7 @@ def card_with(tmp_path: Path, **over) -> Path:
         ({"policy": "nope"}, "policy must be an object, got 'nope'"),
         (
             {"observation": {"dim": 99}},
-            "observation.dim must be an integer in [13, 13], got 99",
+            "observation.dim must be 13 (the entries of a HapticWall-v0 observation), got 99",
         ),
         (
             {"observation": {"center": [0.0] * 13}},

@@ -354,7 +354,7 @@ MAX_LAYERS = 16
 def check_card(card: Mapping[str, Any], source: str = "card") -> None:
     """Check the fields of a model card that loading reads, before anything is built.
 
-    ``algo`` (``ppo``/``sac``), ``policy`` (an object: ``net_arch`` a list of 1 to
+    ``algo`` (``ppo``/``sac``), ``policy`` (an object: ``net_arch`` a list of at most
     :data:`MAX_LAYERS` widths in 1..:data:`MAX_LAYER_WIDTH`, ``activation`` one of tanh, relu,
     ``log_std_init`` a finite number), ``observation`` (an object: ``center`` and ``scale``
     :data:`~haptic_gym.envs.observation.OBS_SIZE` finite numbers each, scales > 0, and a
@@ -381,9 +381,9 @@ def check_card(card: Mapping[str, Any], source: str = "card") -> None:
     field("algo", check_choice, card.get("algo"), ("ppo", "sac"))
     pol = obj("policy", card.get("policy", {}))
     arch = pol.get("net_arch", [64, 64])
-    if not isinstance(arch, list) or not 1 <= len(arch) <= MAX_LAYERS:
+    if not isinstance(arch, list) or len(arch) > MAX_LAYERS:
         raise ConfigError(
-            f"{source}: policy.net_arch must be a list of 1 to {MAX_LAYERS} layer widths, "
+            f"{source}: policy.net_arch must be a list of at most {MAX_LAYERS} layer widths, "
             f"got {_show(arch)}"
         )
     for i, w in enumerate(arch):
@@ -392,8 +392,13 @@ def check_card(card: Mapping[str, Any], source: str = "card") -> None:
     if "log_std_init" in pol:
         field("policy.log_std_init", check_float, pol["log_std_init"], lo=-20.0, hi=20.0)
     obs = obj("observation", card.get("observation"))
-    if "dim" in obs:
-        field("observation.dim", check_int, obs["dim"], lo=OBS_SIZE, hi=OBS_SIZE)
+    if "dim" in obs and (
+        isinstance(obs["dim"], bool) or not isinstance(obs["dim"], int) or obs["dim"] != OBS_SIZE
+    ):
+        raise ConfigError(
+            f"{source}: observation.dim must be {OBS_SIZE} (the entries of a HapticWall-v0 "
+            f"observation), got {_show(obs['dim'])}"
+        )
     for key in ("center", "scale"):
         if key not in obs:
             raise ConfigError(
