@@ -342,7 +342,8 @@ def build_parser() -> argparse.ArgumentParser:
         type=arg_out_file((".mp4",), new=True, parents=False),
         default=None,
         help="write a video of the episode here (.mp4, a new file in an existing folder; "
-        "50 frames per simulated second; video extra, MUJOCO_GL=egl without a display)",
+        "50 frames per simulated second; video extra; without a display an unset MUJOCO_GL "
+        "becomes egl, else osmesa)",
     )
     r.add_argument("--json", action="store_true", help="print the metrics as JSON")
     r.set_defaults(func=_run)
