@@ -89,6 +89,10 @@ def _bench(args: argparse.Namespace) -> int:
         return _bench_convergence(args)
     elif args.what == "analytic":
         return _bench_analytic(args)
+    elif args.what == "boundary":
+        from haptic_gym.harness.bench import bench_boundary
+
+        print(bench_boundary(n_ticks=args.ticks, seconds=args.seconds, seed=args.seed))
     return 0
 
 
@@ -170,24 +174,27 @@ def _run(args: argparse.Namespace) -> int:
 
         require_video("run --video")
         render = {"render_mode": "rgb_array"}
-    try:
-        env, op = make_scenario_env(
-            args.controller,
-            args.scenario,
-            device=args.device,
-            duration=args.duration,
-            observer=args.observer,
-            port=args.port,
-            sensing=args.sensing,
-            env_id=args.env,
-            **render,
-        )
-        if args.video:
-            from haptic_gym.video import EpisodeVideo
+    from haptic_gym.passivity.isolation import IsolationSettings, PluginFailure, using
 
-            env = EpisodeVideo(env, args.video)
-        trace, info = rollout(env, op, args.seed, progress=not args.json, label=args.scenario)
-    except ValueError as exc:
+    try:
+        with using(IsolationSettings()):  # a plug-in PC in its own process: stdout stays ours
+            env, op = make_scenario_env(
+                args.controller,
+                args.scenario,
+                device=args.device,
+                duration=args.duration,
+                observer=args.observer,
+                port=args.port,
+                sensing=args.sensing,
+                env_id=args.env,
+                **render,
+            )
+            if args.video:
+                from haptic_gym.video import EpisodeVideo
+
+                env = EpisodeVideo(env, args.video)
+            trace, info = rollout(env, op, args.seed, progress=not args.json, label=args.scenario)
+    except (ValueError, PluginFailure) as exc:
         print(f"haptic-gym run: error: {exc}", file=sys.stderr)
         return 2
     m = summarize(trace)
@@ -271,7 +278,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = p.add_subparsers(dest="command", required=True)
     b = sub.add_parser("bench", help="speed benchmarks (ratios against a same-run baseline)")
-    b.add_argument("what", choices=["controllers", "env", "leaderboard", "convergence", "analytic"])
+    b.add_argument(
+        "what",
+        choices=["controllers", "env", "leaderboard", "convergence", "analytic", "boundary"],
+        help="boundary: the plug-in process boundary's cost per tick and per episode",
+    )
     b.add_argument(
         "--ticks",
         type=arg_int(1, MAX_BENCH_TICKS),

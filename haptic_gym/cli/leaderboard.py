@@ -9,6 +9,7 @@ import argparse
 import os
 import sys
 from pathlib import Path
+from typing import Any
 
 from haptic_gym.leaderboard.runner import DEFAULT_OUT
 from haptic_gym.leaderboard.suite import (
@@ -18,6 +19,7 @@ from haptic_gym.leaderboard.suite import (
     MAX_SEEDS,
     SuiteError,
 )
+from haptic_gym.passivity.isolation import IsolationSettings
 from haptic_gym.validation import ConfigError, arg_float, arg_int, arg_out_dir
 
 
@@ -76,6 +78,19 @@ def check_out_suite(out: Path, suite: str, force: bool) -> None:
         )
 
 
+def _isolation(args: argparse.Namespace, out: Path) -> Any:
+    """The plug-in isolation settings of ``--trusted-plugins``, ``--plugin-call-timeout``,
+    ``--plugin-episode-timeout``; the children's output goes to ``<out>/plugin-logs/``."""
+    from haptic_gym.passivity.isolation import IsolationSettings
+
+    return IsolationSettings(
+        mode="in-process" if args.trusted_plugins else "process",
+        call_timeout=args.plugin_call_timeout,
+        episode_timeout=args.plugin_episode_timeout,
+        log_dir=str(out / "plugin-logs"),
+    )
+
+
 def run_cli(args: argparse.Namespace) -> int:
     """Run the leaderboard, print the Markdown table, write the reports.
 
@@ -118,6 +133,7 @@ def run_cli(args: argparse.Namespace) -> int:
             duration=args.duration,
             cells=cells,
             refine=args.refine,
+            isolation=_isolation(args, out),
         )
     except (SuiteError, RuntimeError) as exc:
         print(f"haptic-gym leaderboard: {exc}", file=sys.stderr)
@@ -160,6 +176,12 @@ def run_cli(args: argparse.Namespace) -> int:
     for label, why in res.skipped.items():
         print(f"cell {label} {why}", file=sys.stderr)
     paths = write_reports(scores, out, res.entry_errors, run, figures=not args.no_figures)
+    if res.repaired:
+        print(
+            f"{res.results_path}: {res.repaired} damaged line{'s' * (res.repaired != 1)} moved "
+            f"to {res.results_path.name}.rejected (with the time and the reason), not deleted",
+            file=sys.stderr,
+        )
     print(
         f"\n{res.results_path}: {res.repaired} bad line{'s' * (res.repaired != 1)} repaired, "
         f"{res.n_reused} episodes reused, {res.n_run} run, {len(res.skipped)} cells skipped; "
@@ -269,6 +291,29 @@ def add_leaderboard_parser(sub: argparse._SubParsersAction) -> argparse.Argument
         action="store_true",
         help="write this suite's reports over another suite's in --out (refused without it)",
     )
+    defaults = IsolationSettings()
+    p.add_argument(
+        "--plugin-call-timeout",
+        type=arg_float(0.0, 3600.0, lo_open=True, unit="s"),
+        default=defaults.call_timeout,
+        metavar="S",
+        help="a plug-in PC's deadline per call (reset or tick), in seconds; one that misses "
+        f"it fails its episode (default {defaults.call_timeout:g})",
+    )
+    p.add_argument(
+        "--plugin-episode-timeout",
+        type=arg_float(0.0, 86400.0, lo_open=True, unit="s"),
+        default=defaults.episode_timeout,
+        metavar="S",
+        help="a plug-in PC's wall-clock limit per episode, in seconds (default "
+        f"{defaults.episode_timeout:g})",
+    )
+    p.add_argument(
+        "--trusted-plugins",
+        action="store_true",
+        help="run plug-in PCs in the scoring processes instead of one process each (your own "
+        "code only: faster, not isolated; their rows are marked in-process on every report)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument(
@@ -288,8 +333,10 @@ def add_leaderboard_parser(sub: argparse._SubParsersAction) -> argparse.Argument
             "tolerances. With --against REFERENCE instead of DIR: re-run the reference's "
             "(controller, cell) pairs here and judge each one episode by episode where the "
             "suite measured it deterministic across libm paths, by its seed mean where it is "
-            "chaotic (docs/leaderboard.md, 'Reproducing the published numbers'). Exit status "
-            "0 if everything agrees, 1 on any disagreement or a line that fails its CRC, 2 if "
+            "chaotic (docs/leaderboard.md, 'Reproducing the published numbers'). DIR's file is "
+            "checked first: every line's SHA-256 and the file's SHA-256 against the header of "
+            "DIR/leaderboard.json (or --sha256); a file that fails is refused without re-running. "
+            "Exit status 0 if everything agrees, 1 on a refused file or any disagreement, 2 if "
             "there is no results file."
         ),
     )
@@ -315,6 +362,19 @@ def add_leaderboard_parser(sub: argparse._SubParsersAction) -> argparse.Argument
         metavar="N",
         help="episodes to re-run (default 10; all if fewer); with --against, (controller, "
         "cell) pairs, every seed of each (default: every pair)",
+    )
+    v.add_argument(
+        "--all",
+        dest="verify_all",
+        action="store_true",
+        help="re-run every episode of DIR (instead of a sample; docs/leaderboard.md says what "
+        "it costs)",
+    )
+    v.add_argument(
+        "--sha256",
+        dest="verify_sha256",
+        metavar="HEX",
+        help="the SHA-256 the results file must have (e.g. published with a submission)",
     )
     v.add_argument(
         "--seed", type=arg_int(0, 2**32 - 1), default=0, metavar="S", help="sample seed (0)"
@@ -374,6 +434,8 @@ def verify_cli(args: argparse.Namespace) -> int:
     if (args.dir is None) == (args.against is None):
         raise ConfigError("leaderboard verify needs either DIR or --against REFERENCE, not both")
     if args.against is not None:
+        if args.verify_all or args.verify_sha256:
+            raise ConfigError("--all and --sha256 apply to verify DIR only")
         ctrls = None if args.verify_controllers is None else _names(args.verify_controllers)
         code, text = verify_against_cli_run(
             args.against,
@@ -387,13 +449,16 @@ def verify_cli(args: argparse.Namespace) -> int:
     else:
         if args.verify_controllers is not None:
             raise ConfigError("--controllers applies to verify --against only")
+        if args.verify_all and args.sample is not None:
+            raise ConfigError("verify takes --sample N or --all, not both")
         code, text = verify_cli_run(
             args.dir,
-            10 if args.sample is None else args.sample,
+            None if args.verify_all else 10 if args.sample is None else args.sample,
             args.seed,
             args.verify_suite,
             args.verify_episode_fn,
             args.verify_jobs,
+            args.verify_sha256,
         )
     print(text, file=sys.stderr if code == 2 else sys.stdout)
     return code

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from datetime import datetime, timezone
 from typing import Any
 
-from haptic_gym.harness.versions import package_versions
+from haptic_gym.harness.versions import controller_versions, package_versions
 from haptic_gym.provenance import environment
 
 EpisodeFn = Callable[..., Mapping[str, float]]
@@ -189,15 +189,18 @@ def run_one(episode: Mapping[str, Any], episode_fn: str | EpisodeFn | None = Non
     Returns:
         The record: the key fields, ``metrics`` (non-finite values as ``None``) or ``None``,
         ``error`` (``"Type: message"``) and ``traceback`` or ``None``, ``reason`` (why it
-        diverged, e.g. the PC and its bad value; ``""`` if it did not), ``versions``,
+        diverged, e.g. the PC and its bad value; ``""`` if it did not), ``versions`` (with a
+        plug-in PC's source digest, :func:`~.versions.controller_versions`),
         ``environment``, ``wall_time_s`` (s) and ``finished`` (UTC, ISO 8601). An episode
         that needs an optional extra this worker lacks comes back ``skipped`` (the message)
         and ``transient`` (not stored; it is no failure of the controller).
     """
+    from haptic_gym.passivity import isolation
     from haptic_gym.validation import MissingExtraError
 
     ep = Episode.from_dict(episode)
     physics = episode.get("physics") or {}
+    plugins = isolation.IsolationSettings.from_dict(episode.get("isolation"))
     t0 = time.perf_counter()
     metrics: dict[str, float | None] | None = None
     error = tb = skipped = None
@@ -208,18 +211,21 @@ def run_one(episode: Mapping[str, Any], episode_fn: str | EpisodeFn | None = Non
         # without a sensing axis or physics block need not take them
         extra = {} if ep.sensing == "ideal" else {"sensing": ep.sensing}
         extra.update(_physics_kwargs(physics))
-        metrics, reason = _clean_metrics(
-            fn(
-                controller=ep.controller,
-                scenario=ep.scenario,
-                seed=ep.seed,
-                device=ep.device,
-                duration=ep.duration,
-                **extra,
+        with isolation.using(plugins):
+            metrics, reason = _clean_metrics(
+                fn(
+                    controller=ep.controller,
+                    scenario=ep.scenario,
+                    seed=ep.seed,
+                    device=ep.device,
+                    duration=ep.duration,
+                    **extra,
+                )
             )
-        )
     except MissingExtraError as exc:  # not the controller's fault: skip the cell
         skipped = f"skipped: {exc}"
+    except isolation.PluginFailure as exc:  # the plug-in's process failed: one line
+        error = f"PluginFailure: {exc}"
     except Exception as exc:  # the runner records it and goes on
         error = f"{type(exc).__name__}: {exc}"
         tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__)[-6:])
@@ -229,11 +235,13 @@ def run_one(episode: Mapping[str, Any], episode_fn: str | EpisodeFn | None = Non
         "error": error,
         "traceback": tb,
         "reason": reason,
-        "versions": package_versions(episode_fn),
+        "versions": package_versions(episode_fn) | controller_versions(ep.controller),
         "environment": environment(physics=episode_physics(ep.sensing, physics)),
         "wall_time_s": time.perf_counter() - t0,
         "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),
     }
+    if not isolation.is_builtin(ep.controller):
+        rec["isolation"] = plugins.mode  # in-process rows are marked on every report
     if skipped:
         rec.update(skipped=skipped, transient=True)
     return rec
