@@ -18,11 +18,15 @@ import sys
 import warnings
 from typing import NoReturn
 
+from haptic_gym import __version__
+from haptic_gym.envs import ENV_DEVICES, ENV_ID
+from haptic_gym.envs.defaults import DEFAULT_CONTROLLER
 from haptic_gym.validation import (
     MAX_RECORDED_SECONDS,
     arg_float,
     arg_int,
     arg_out_file,
+    os_error_line,
 )
 
 #: Largest ``bench --ticks`` (the inputs are drawn up front: about 120 MB at the limit).
@@ -269,6 +273,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Benchmark for haptic stabilizers.",
         catalog=True,
     )
+    p.add_argument(
+        "--version", action="version", version=f"haptic-gym {__version__}", help="print the version"
+    )
     sub = p.add_subparsers(dest="command", required=True)
     b = sub.add_parser("bench", help="speed benchmarks (ratios against a same-run baseline)")
     b.add_argument(
@@ -312,7 +319,11 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--figure", default=None, help="analytic: draw the boundaries into this PNG")
     b.set_defaults(func=_bench)
     r = sub.add_parser("run", help="run one scenario episode and print its metrics", catalog=True)
-    r.add_argument("--controller", default="prioritized-box", help="PC name or pkg.mod:Class")
+    r.add_argument(
+        "--controller",
+        default=DEFAULT_CONTROLLER,
+        help=f"PC name or pkg.mod:Class (default: the env's, {DEFAULT_CONTROLLER})",
+    )
     r.add_argument("--scenario", default="approach-hold")
     r.add_argument("--seed", type=arg_int(0, MAX_SEED), default=0)
     r.add_argument("--device", default=None, help="motor preset (default: the scenario's)")
@@ -327,8 +338,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--sensing", default="ideal", choices=["ideal", "realistic"])
     r.add_argument(
         "--env",
-        default="HapticWall-v0",
-        choices=["HapticWall-v0", "HapticSlider-v0"],
+        default=ENV_ID,
+        choices=list(ENV_DEVICES),
         help="the device: the Delta (default) or the 1-DoF slider",
     )
     r.add_argument(
@@ -342,7 +353,8 @@ def build_parser() -> argparse.ArgumentParser:
         type=arg_out_file((".mp4",), new=True, parents=False),
         default=None,
         help="write a video of the episode here (.mp4, a new file in an existing folder; "
-        "50 frames per simulated second; video extra, MUJOCO_GL=egl without a display)",
+        "50 frames per simulated second; video extra; without a display an unset MUJOCO_GL "
+        "becomes egl, else osmesa)",
     )
     r.add_argument("--json", action="store_true", help="print the metrics as JSON")
     r.set_defaults(func=_run)
@@ -386,6 +398,8 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except (ValueError, OSError) as exc:  # the project's refusals: one line, exit 2
         msg = " ".join(str(exc).split()) or type(exc).__name__
+        if isinstance(exc, OSError) and not isinstance(exc, PermissionError):
+            msg = os_error_line(exc)  # the path (cut short) and the reason
         kind = "refused" if isinstance(exc, PermissionError) else "error"
         print(f"haptic-gym {args.command}: {kind}: {msg}", file=sys.stderr)
         return 2

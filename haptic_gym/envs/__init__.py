@@ -26,3 +26,70 @@ def register_envs() -> None:
                 entry_point="haptic_gym.envs.haptic_wall:HapticWallEnv",
                 kwargs={"device": device},
             )
+
+
+def check_env_id(value: object, option: str = "--env") -> str:
+    """An env id ``gym.make`` can build: a registered id (ours are registered first), or
+    ``"module:EnvId"`` (Gymnasium imports the module).
+
+    Raises:
+        ConfigError: one line naming ``option``, the value and the env ids; a motor preset
+            (``weak-j2``: what ``--device`` names in the other commands) is called one.
+    """
+    import gymnasium as gym
+
+    from haptic_gym.device.settings import DEVICE_SETTINGS
+    from haptic_gym.validation import ConfigError
+
+    register_envs()
+    if isinstance(value, str) and (value in gym.registry or ":" in value):
+        return value
+    ids = ", ".join(ENV_DEVICES)
+    if isinstance(value, str) and value in DEVICE_SETTINGS:
+        raise ConfigError(
+            f"{option} {value!r} is a motor preset (what --device names in the other commands), "
+            f"not an env id; env ids: {ids}"
+        )
+    raise ConfigError(f"{option} must be an env id ({ids}, or a registered one), got {value!r}")
+
+
+#: The headless OpenGL backends :func:`choose_gl_backend` tries, in order, with the shared
+#: libraries each needs (Debian: ``libegl1`` + ``libegl-mesa0``; ``libosmesa6``).
+HEADLESS_GL: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("egl", ("libEGL.so.1", "libEGL.so")),
+    ("osmesa", ("libOSMesa.so.8", "libOSMesa.so.6", "libOSMesa.so")),
+)
+
+
+def choose_gl_backend(environ: dict | None = None) -> str | None:
+    """Set ``MUJOCO_GL`` on a Linux machine without a display when it is unset.
+
+    MuJoCo reads ``MUJOCO_GL`` once, when ``mujoco`` is imported, and its default (GLFW)
+    needs a display; so this must run before ``mujoco`` is imported anywhere in the process
+    (``haptic_gym/__init__.py`` calls it, before any module of ours imports MuJoCo; this
+    module imports nothing at import time, so the root may call it first). It picks
+    ``egl`` if ``libEGL`` loads, else ``osmesa`` if ``libOSMesa`` does (a ``dlopen`` each, no
+    context is made). A value already set, a display (``DISPLAY``, ``WAYLAND_DISPLAY``) or
+    another system leaves everything as it is.
+
+    Returns:
+        The backend set, or ``None`` if nothing was set.
+    """
+    import ctypes
+    import os
+    import sys
+
+    env = os.environ if environ is None else environ
+    if not sys.platform.startswith("linux") or "MUJOCO_GL" in env:
+        return None
+    if env.get("DISPLAY") or env.get("WAYLAND_DISPLAY"):
+        return None
+    for backend, libs in HEADLESS_GL:
+        for lib in libs:
+            try:
+                ctypes.CDLL(lib)
+            except OSError:
+                continue
+            env["MUJOCO_GL"] = backend
+            return backend
+    return None
