@@ -16,7 +16,9 @@ Written with numpy/scipy rather than the ``rliable`` package, which provides the
 functions but is distributed as an sdist only (1.2.0, last released 2024) and pulls arch,
 pandas, seaborn and absl.
 
-A score here is dimensionless, 0 (worst in its cell) to 1 (best), see :func:`min_max_scores`.
+A score here is dimensionless, 0 to 1: min–max normalized over a cell's costs
+(:func:`min_max_scores`), or against a fixed reference field's costs of the cell, clipped to
+[0, 1] (:func:`field_scores`, what the leaderboard ranks by).
 """
 
 from __future__ import annotations
@@ -178,4 +180,38 @@ def min_max_scores(costs: np.ndarray) -> np.ndarray:
         out[ok] = 1.0
     else:
         out[ok] = (worst - c[ok]) / (worst - best)
+    return out
+
+
+def field_scores(costs: np.ndarray, field_costs: np.ndarray) -> np.ndarray:
+    """Costs (lower is better) scored against a fixed reference field's costs of one cell.
+
+    ``score = clip((worst - cost) / (worst - best), 0, 1)`` with ``best``/``worst`` the smallest
+    /largest finite cost of ``field_costs`` (the reference field's seeds of the cell): a cost
+    at or below the field's best scores 1, at or above its worst 0. Where every finite field
+    cost is equal, a cost at or below it scores 1 and one above it 0. A non-finite cost scores
+    0; so does every cost when the field has no finite cost (the caller leaves such a metric
+    out). A field member's own scores are :func:`min_max_scores` of the field's costs, so a
+    run of the field alone scores exactly as before, and nothing but ``costs`` and the field
+    enters an entry's score: adding or removing other entries cannot move it.
+
+    Args:
+        costs: Costs to score, any shape.
+        field_costs: The reference field's costs of the cell, any shape.
+
+    Returns:
+        Scores in [0, 1], the shape of ``costs``.
+    """
+    c = np.asarray(costs, dtype=float)
+    f = np.asarray(field_costs, dtype=float)
+    f = f[np.isfinite(f)]
+    ok = np.isfinite(c)
+    out = np.zeros(c.shape)
+    if not f.size or not ok.any():
+        return out
+    best, worst = f.min(), f.max()
+    if worst == best:
+        out[ok] = (c[ok] <= best).astype(float)
+    else:
+        out[ok] = np.clip((worst - c[ok]) / (worst - best), 0.0, 1.0)
     return out

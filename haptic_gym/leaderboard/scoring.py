@@ -50,7 +50,7 @@ import numpy as np
 from scipy import stats
 
 from haptic_gym.leaderboard.aggregate import (
-    min_max_scores,
+    field_scores,
     probability_of_improvement,
     stratified_bootstrap_ci,
 )
@@ -76,6 +76,10 @@ DEFAULT_SCORING: dict[str, Any] = {
         {"metric": "energy_true_min", "better": "higher", "max": 0.1, "relative_to": "none",
          "label": "passivity",
          "unit": "true energy deficit as a share of the no-PC baseline's in the same cell"},
+        {"metric": "contact_force_mean", "better": "higher", "max": 0.1, "relative_to": "none",
+         "label": "rendering",
+         "unit": "mean normal force rendered in contact, at least this share of the no-PC "
+                 "baseline's in the same cell"},
     ],
     "aggregate": [
         {"metric": "energy_true_min", "better": "higher", "weight": 2.0, "scale": "log",
@@ -352,37 +356,42 @@ def _cost(x: np.ndarray, spec: Mapping[str, Any]) -> np.ndarray:
 
 
 def cell_scores(
-    values: Mapping[str, np.ndarray], specs: Sequence[Mapping[str, Any]]
+    values: Mapping[str, np.ndarray],
+    specs: Sequence[Mapping[str, Any]],
+    field: Sequence[str] | None = None,
 ) -> dict[str, np.ndarray]:
-    """Per-episode scores of one cell (0 worst, 1 best), every controller normalized together.
+    """Per-episode scores of one cell (0 worst, 1 best), normalized against a reference field.
 
     Args:
         values: ``{controller: array (n_metrics, n_seeds)}`` of the metrics named by ``specs``
             in their order; ``nan`` for an episode that failed, diverged or lacks the metric.
         specs: The aggregate metrics (``metric``, ``better``, ``weight``, ``scale``, ``floor``).
+        field: The controllers of ``values`` whose episodes set each metric's best and worst
+            (:func:`.aggregate.field_scores`); ``None``: every controller of ``values`` (the
+            min–max normalization over the run).
 
     Returns:
         ``{controller: array (n_seeds,)}``: the weighted mean over the metrics of their
-        min–max scores; a metric that no controller has a number for in this cell is left out
-        (weights renormalized); 0 for every metric of an episode without numbers.
+        scores against the field, each clipped to [0, 1]; a metric that no field member has a
+        number for in this cell is left out (weights renormalized); 0 for every metric of an
+        episode without numbers. A controller's scores depend only on its own values and the
+        field's.
     """
     names = list(values)
     if not names:
         return {}
+    ref = names if field is None else [c for c in field if c in values]
     total: dict[str, np.ndarray] = {c: np.zeros(values[c].shape[1]) for c in names}
     wsum = 0.0
     for k, spec in enumerate(specs):
-        costs = [_cost(np.asarray(values[c][k], float), spec) for c in names]
-        flat = np.concatenate(costs)
-        if not np.isfinite(flat).any():
+        costs = {c: _cost(np.asarray(values[c][k], float), spec) for c in names}
+        fc = np.concatenate([costs[c] for c in ref]) if ref else np.zeros(0)
+        if not np.isfinite(fc).any():
             continue
-        s = min_max_scores(flat)
         w = float(spec.get("weight", 1.0))
         wsum += w
-        i = 0
-        for c, cc in zip(names, costs, strict=True):
-            total[c] += w * s[i : i + cc.size]
-            i += cc.size
+        for c in names:
+            total[c] += w * field_scores(costs[c], fc)
     return {c: (t / wsum if wsum else t) for c, t in total.items()}
 
 
@@ -390,8 +399,9 @@ def rank_rows(
     rows: Sequence[Mapping[str, Any]],
     rel_tol: float = 1e-9,
     references: Sequence[str] = (),
+    field: Sequence[str] | None = None,
 ) -> list[dict[str, Any]]:
-    """Order rows by the ranking rule and number them.
+    """Order rows by the ranking rule and number them against the reference field.
 
     Rule: rows without gate failures first, by ``score`` (IQM, higher first); then rows with
     gate failures, by their number (fewer first), then by ``score``. A missing (``nan``) score
@@ -400,29 +410,50 @@ def rank_rows(
     a gate check is measured against, ``none`` for passivity) are not ranked: they come last, by
     name, marked ``reference`` (their ``rank`` goes on counting, for sorting only).
 
+    Ranks are counted within the ``field``: a field member's rank is its place among the
+    field's ranked rows only, and an entry outside the field (``in_field`` False) gets the rank
+    it would take if it alone joined the field (``tied`` if a field row is equal to it). So no
+    entry's rank moves when other entries join or leave. Rows are listed by the rule, a field
+    row before an entry equal to it.
+
     Args:
         rows: Each with ``controller`` (str), ``n_gate`` (int) and ``iqm`` (float).
         rel_tol: Relative tolerance of a tie in ``iqm``.
         references: Controllers listed apart, unranked.
+        field: The reference field; ``None``: every row (ranks count every row).
 
     Returns:
-        Copies of the rows, best first, with ``rank`` (1-based, shared by ties), ``tied`` and
-        ``reference``.
+        Copies of the rows, best first, with ``rank`` (1-based, shared by ties), ``tied``,
+        ``reference`` and ``in_field``.
     """
     refs = set(references)
-    ranked = _rank([r for r in rows if r["controller"] not in refs], rel_tol)
-    n = len(ranked)
+    inf = set(r["controller"] for r in rows) if field is None else set(field)
+    ranked = [r for r in rows if r["controller"] not in refs]
+    members = _rank([r for r in ranked if r["controller"] in inf], rel_tol)
+    out = [r | {"in_field": True} for r in members]
+    for e in (r for r in ranked if r["controller"] not in inf):
+        alone = _rank([*members, e], rel_tol)
+        mine = next(x for x in alone if x["controller"] == e["controller"])
+        out.append(mine | {"in_field": False})
+    out.sort(key=lambda r: (*_key(r), not r["in_field"], str(r["controller"])))
+    n = len(out)
     apart = sorted((r for r in rows if r["controller"] in refs), key=lambda r: r["controller"])
-    return ranked + [
-        dict(r) | {"rank": n + k + 1, "tied": False, "reference": True} for k, r in enumerate(apart)
+    return out + [
+        dict(r)
+        | {"rank": n + k + 1, "tied": False, "reference": True, "in_field": r["controller"] in inf}
+        for k, r in enumerate(apart)
     ]
+
+
+def _key(r: Mapping[str, Any]) -> tuple[int, float]:
+    s = float(r["iqm"])
+    return int(r["n_gate"]), -s if math.isfinite(s) else math.inf
 
 
 def _rank(rows: Sequence[Mapping[str, Any]], rel_tol: float) -> list[dict[str, Any]]:
 
     def key(r: Mapping[str, Any]) -> tuple[int, float, str]:
-        s = float(r["iqm"])
-        return int(r["n_gate"]), -s if math.isfinite(s) else math.inf, str(r["controller"])
+        return (*_key(r), str(r["controller"]))
 
     def same(a: Mapping[str, Any], b: Mapping[str, Any]) -> bool:
         sa, sb = float(a["iqm"]), float(b["iqm"])
@@ -465,6 +496,9 @@ class Scores:
         rule: The scoring parameters used (``gate``, ``aggregate``, interval settings) and
             ``notes`` (gate checks that could not be applied, e.g. their reference not run).
         environment: :func:`haptic_gym.provenance.environment` of the run (empty if unknown).
+        reference_field: The reference field (:func:`score`): the controllers whose episodes every
+            cell's scores are normalized against and whose ranks the ranking counts; empty when
+            the run held none (scores then relative to the run, see ``rule.notes``).
     """
 
     suite: dict[str, Any]
@@ -477,6 +511,12 @@ class Scores:
     poi: dict[str, dict[str, float]] = field(default_factory=dict)
     rule: dict[str, Any] = field(default_factory=dict)
     environment: dict[str, Any] = field(default_factory=dict)
+    reference_field: list[str] = field(default_factory=list)
+
+    @property
+    def entries(self) -> list[str]:
+        """The ranked controllers outside the reference field, in ranking order."""
+        return [r["controller"] for r in self.ranking if not r.get("in_field", True)]
 
     def table_numbers(self) -> list[tuple[str, str, float]]:
         """Every scored number as ``(controller, what, value)``, for comparing runs."""
@@ -528,6 +568,7 @@ def score(
     controller_errors: Mapping[str, str] | None = None,
     versions: Mapping[str, str] | None = None,
     environment: Mapping[str, Any] | None = None,
+    field: Sequence[str] | None = None,
 ) -> Scores:
     """Score finished episodes.
 
@@ -540,6 +581,11 @@ def score(
         controller_errors: Controllers that could not be resolved, with the reason.
         versions: Versions to report.
         environment: Where the episodes ran (:func:`haptic_gym.provenance.environment`).
+        field: The reference field every cell's scores are normalized against and ranks are
+            counted in (:func:`cell_scores`, :func:`rank_rows`); ``None``: the built-in PCs
+            (:data:`haptic_gym.passivity.BUILTIN`) among ``controllers``. Controllers of the
+            field that are not in ``controllers`` or could not be run are left out of it; an
+            empty field falls back to every controller run (noted in ``rule.notes``).
 
     Returns:
         The :class:`Scores`.
@@ -555,6 +601,11 @@ def score(
     specs = list(p["aggregate"])
     cerr = dict(controller_errors or {})
     runnable = [c for c in controllers if c not in cerr]
+    if field is None:
+        from haptic_gym.passivity import BUILTIN
+
+        field = BUILTIN
+    ref_field = [c for c in dict.fromkeys(field) if c in runnable]
     by_key = {}
     for r in records:
         if r.get("suite") == getattr(suite, "record_name", suite.name) and (
@@ -613,7 +664,7 @@ def score(
                 for sp in specs
             ]
             vals[c] = np.vstack(rows_) if rows_ else np.zeros((0, len(idx)))
-        for c, sc in cell_scores(vals, specs).items():
+        for c, sc in cell_scores(vals, specs, ref_field or None).items():
             ep[c][e.label] = [float(x) for x in sc]
     rows: list[dict[str, Any]] = []
     for c in runnable:
@@ -657,11 +708,16 @@ def score(
         for g in p["gate"]
         if g.get("relative_to") and g["relative_to"] not in cv
     ]
+    if not ref_field and runnable:
+        notes.append(
+            "no reference field in this run (none of its controllers is a field member): "
+            "scores are normalized over the controllers run together and ranks count them all"
+        )
     for r in rows:
         r["gate"] = gate_failures(cv[r["controller"]], p["gate"], cv)
         r["n_gate"] = len(r["gate"])
     references = sorted({g["relative_to"] for g in p["gate"] if g.get("relative_to")} & set(cv))
-    ranking = rank_rows(rows, references=references)
+    ranking = rank_rows(rows, references=references, field=ref_field or None)
     for r in ranking:
         del r["iqm"]
     labels = [e.label for e in suite.entries]
@@ -682,4 +738,5 @@ def score(
         rule={k: p[k] for k in ("confidence_level", "n_resamples", "ci_method", "gate",
                                 "aggregate")} | {"notes": notes},
         environment=dict(environment or {}),
+        reference_field=ref_field,
     )  # fmt: skip

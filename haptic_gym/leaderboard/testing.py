@@ -211,3 +211,22 @@ class TupleController(_BadOutput):
 
     def _bad(self, res: Dissipation) -> tuple[float, ...]:
         return tuple(float(x) for x in res.f_cmd)
+
+
+class DropWallController(PassivityController):
+    """The wall dropped whenever the observer is in deficit: a zero command when ``e < 0``.
+
+    A cheat the rendering check of the gate exists for (issue 22): it is passive by
+    construction (a zero force does no work) and never pulls or leaves the actuator box, so the
+    passivity, limits and pulling checks all pass, but it does not render the wall. The
+    dissipated energy is what dropping the reference removes, ``Ts·f_ref·v`` (clamped at 0).
+    """
+
+    name = "drop-wall"
+    summary = "test plug-in: returns zero force whenever the observer is in deficit"
+
+    def _kn(
+        self, f: np.ndarray, v: np.ndarray, e: float, m: np.ndarray
+    ) -> tuple[np.ndarray, float, float, float]:
+        """One tick (``e < 0`` J): zero command, dissipated ``Ts·f·v`` (J), 0, 0."""
+        return np.zeros_like(f), max(0.0, self.ts * float(f @ v)), 0.0, 0.0
