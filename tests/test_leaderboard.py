@@ -164,7 +164,7 @@ def test_bootstrap_ci_matches_scipy_and_handles_degenerate_samples():
 def test_two_runs_in_worker_processes_give_identical_numbers(tmp_path):
     suite = write_suite(tmp_path, CELLS)
     kw = dict(controllers=["tdpa", "prioritized-box"], suite=str(suite), jobs=2,
-              episode_fn=FAKE, progress=False)  # fmt: skip
+              episode_fn=FAKE, progress=False, field=["tdpa", "prioritized-box"])  # fmt: skip
     a = run_leaderboard(out=tmp_path / "a", **kw)
     b = run_leaderboard(out=tmp_path / "b", **kw)
     assert a.n_run == b.n_run == 18 and not a.controller_errors
@@ -187,7 +187,7 @@ def test_two_runs_in_worker_processes_give_identical_numbers(tmp_path):
 def test_truncated_or_corrupt_results_file_is_repaired_and_redone(tmp_path):
     suite = write_suite(tmp_path, CELLS[:2], seeds=(0, 1))
     kw = dict(controllers=["tdpa", "norm-limited"], suite=str(suite), jobs=0,
-              episode_fn=FAKE, progress=False, out=tmp_path)  # fmt: skip
+              episode_fn=FAKE, progress=False, out=tmp_path, field=["tdpa"])  # fmt: skip
     first = run_leaderboard(**kw)
     path = tmp_path / RESULTS_FILE
     lines = path.read_bytes().splitlines(keepends=True)
@@ -205,7 +205,8 @@ def test_truncated_or_corrupt_results_file_is_repaired_and_redone(tmp_path):
 
 def test_resume_after_killing_a_run_gives_the_same_table(tmp_path):
     suite = write_suite(tmp_path, CELLS, seeds=(0, 1))
-    ctrls = "tdpa,prioritized,prioritized-box"  # 18 episodes
+    ctrls = "tdpa,prioritized,prioritized-box"  # built-ins: the CLI runs the whole field
+    n_all = 10 * 6  # ten built-ins x 3 cells x 2 seeds
     out = tmp_path / "killed"
     cmd = [sys.executable, "-m", "haptic_gym.cli", "leaderboard", "--controllers", ctrls,
            "--suite", str(suite), "--out", str(out), "--jobs", "2", "--no-progress",
@@ -224,13 +225,13 @@ def test_resume_after_killing_a_run_gives_the_same_table(tmp_path):
         os.killpg(proc.pid, signal.SIGKILL)  # the run, its workers: the group we started
         proc.wait()
     n_before = results.read_bytes().count(b"\n")
-    assert 5 <= n_before < 18, "the run was not killed halfway"
+    assert 5 <= n_before < n_all, "the run was not killed halfway"
     # resume with the same (slow) episode function: results of another one are never reused
     resumed = run_leaderboard(ctrls.split(","), str(suite), out=out, jobs=2,
                               episode_fn=SLOW_FAKE, progress=False)  # fmt: skip
-    assert resumed.n_reused >= 5 and resumed.n_reused + resumed.n_run == 18
+    assert resumed.n_reused >= 5 and resumed.n_reused + resumed.n_run == n_all
     recs = ResultsStore(results).load()
-    assert len(recs) == 18 and len({record_key(r) for r in recs}) == 18  # nothing lost, no dupes
+    assert len(recs) == n_all and len({record_key(r) for r in recs}) == n_all  # no loss, no dupes
     whole = run_leaderboard(ctrls.split(","), str(suite), out=tmp_path / "whole", jobs=0,
                             episode_fn=FAKE, progress=False)  # fmt: skip
     assert markdown_table(resumed.scores()) == markdown_table(whole.scores())
@@ -242,7 +243,7 @@ def test_bad_input_is_reported_and_the_run_goes_on(tmp_path):
                                    ("approach-hold", "bogus-device")], seeds=(0, 1))  # fmt: skip
     names = ["tdpa", "nope", "no_such_module.x:Y", "haptic_gym.passivity:Nope", RAISES, NAN]
     res = run_leaderboard(names, str(suite), out=tmp_path, jobs=2, episode_fn=FAKE,
-                          progress=False)  # fmt: skip
+                          progress=False, field=["tdpa"])  # fmt: skip
     assert set(res.controller_errors) == {"nope", "no_such_module.x:Y", "haptic_gym.passivity:Nope"}
     assert "unknown controller" in res.controller_errors["nope"]
     assert "cannot import" in res.controller_errors["no_such_module.x:Y"]
@@ -260,14 +261,15 @@ def test_bad_input_is_reported_and_the_run_goes_on(tmp_path):
         assert s in md
     # the tdpa episodes are kept; the broken ones are tried again next time (code may be fixed)
     again = run_leaderboard(names, str(suite), out=tmp_path, jobs=0, episode_fn=FAKE,
-                            progress=False)  # fmt: skip
+                            progress=False, field=["tdpa"])  # fmt: skip
     assert again.n_reused == 2 and again.n_run == 4
 
 
 def test_reports_markdown_csv_json_and_figures(tmp_path):
     suite = write_suite(tmp_path, CELLS[:2], seeds=(0, 1, 2))
     res = run_leaderboard(["tdpa", "prioritized-box"], str(suite), out=tmp_path, jobs=0,
-                          episode_fn=FAKE, progress=False)  # fmt: skip
+                          episode_fn=FAKE, progress=False,
+                          field=["tdpa", "prioritized-box"])  # fmt: skip
     paths = write_reports(res.scores(), tmp_path, res.entry_errors, {"episodes run": res.n_run})
     for p in paths.values():
         assert p.stat().st_size > 0
@@ -387,7 +389,8 @@ def test_cli_prints_the_table_and_reports_a_bad_suite(tmp_path, capsys):
     rc = main(["leaderboard", "--controllers", "tdpa,nope", "--suite", str(suite), "--out",
                str(tmp_path), "--jobs", "0", "--no-progress", "--episode-fn", FAKE])  # fmt: skip
     out = capsys.readouterr().out
-    assert rc == 0 and "| 1 | `tdpa` |" in out and "`nope`" in out
+    assert rc == 0 and "`tdpa` |" in out and "`nope`" in out
+    assert "Reference field" in out and "`qp`" in out  # the built-in field runs with tdpa
     assert main(["leaderboard", "--suite", "suite-v99", "--out", str(tmp_path)]) == 2
 
 
@@ -404,7 +407,7 @@ def test_bench_leaderboard_reports_episodes_per_minute_and_scaling():
 def test_real_episodes_end_to_end(tmp_path):
     suite = write_suite(tmp_path, [("approach-hold", "equal")], seeds=(0,), duration=0.2)
     res = run_leaderboard(["tdpa", "prioritized-box", RAISES, NAN], str(suite), out=tmp_path,
-                          jobs=2, progress=False)  # fmt: skip
+                          jobs=2, progress=False, field=["tdpa", "prioritized-box"])  # fmt: skip
     sc = res.scores()
     ok = [r for r in sc.ranking if r["controller"] not in (RAISES, NAN)]
     assert [r["failed"] + r["diverged"] for r in ok] == [0, 0]

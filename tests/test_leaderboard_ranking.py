@@ -214,7 +214,7 @@ def synthetic_scores(names=tuple(NAMES)):
                 records.append({"suite": "suite-synth", "controller": name, "scenario": sc,
                                 "device": dev, "seed": seed, "metrics": m,
                                 "error": None if m else "RuntimeError: boom"})  # fmt: skip
-    return score(records, suite, list(names))
+    return score(records, suite, list(names), field=list(names))  # every row in the field
 
 
 def test_synthetic_table_is_ranked_by_the_captions_rule():
@@ -266,7 +266,8 @@ def test_passivity_check_is_skipped_and_said_when_its_reference_was_not_run():
     sc = synthetic_scores(("best", "dominated"))
     assert all(r["n_gate"] == 0 for r in sc.ranking)
     assert sc.rule["notes"] == [
-        "gate check 'passivity' not applied: its reference controller 'none' was not run"
+        f"gate check {c!r} not applied: its reference controller 'none' was not run"
+        for c in ("passivity", "rendering")
     ]
     assert "reference controller 'none' was not run" in ranking_text(sc)
 

@@ -37,10 +37,12 @@ def run_cli(args: argparse.Namespace) -> int:
         (finished episodes are kept).
     """
     from haptic_gym.leaderboard.report import (
+        field_text,
         header_line,
         lock_note,
         markdown_table,
         problems_markdown,
+        quick_note,
         ranking_text,
         write_reports,
     )
@@ -100,7 +102,12 @@ def run_cli(args: argparse.Namespace) -> int:
     }
     if lock_note(scores):
         print(lock_note(scores))
+    if quick_note(scores):
+        print(quick_note(scores))
+        print()
     print(header_line(scores))
+    print()
+    print(field_text(scores))
     print()
     print(markdown_table(scores))
     print()
@@ -150,7 +157,9 @@ def add_leaderboard_parser(sub: argparse._SubParsersAction) -> argparse.Argument
     p.add_argument(
         "--controllers",
         metavar="A,B,...",
-        help="registry names or package.module:Class paths (default: every registered one)",
+        help="registry names or package.module:Class paths, added to the reference field "
+        "(every built-in PC, always run or reused from OUT); 'all' names every built-in "
+        "(default: every registered one)",
     )
     p.add_argument(
         "--suite", default=DEFAULT_SUITE, help=f"suite name or .json path (default {DEFAULT_SUITE})"
@@ -212,7 +221,8 @@ def add_leaderboard_parser(sub: argparse._SubParsersAction) -> argparse.Argument
     p.add_argument(
         "--quick",
         action="store_true",
-        help="smoke test: the suite's quick variant (0.5 s episodes, one seed)",
+        help="smoke test: the suite's quick variant (0.5 s episodes, one seed); its cells and "
+        "gate verdicts are not the full suite's, and its reports say so",
     )
     p.add_argument("--fresh", action="store_true", help="ignore stored results, run all again")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -21,10 +21,12 @@ from typing import Any
 from haptic_gym.leaderboard.report_text import (
     COLUMNS,
     cell_labels,
+    field_text,
     gate_cell,
     header_line,
     lock_note,
     problems_markdown,
+    quick_note,
     ranking_text,
     table_head,
     table_rows,
@@ -42,6 +44,7 @@ td.text, th.text { text-align: left; }
 #ranking th[aria-sort="descending"]::after { content: " ▼"; }
 tr.gate-fail td.gate { color: #b00; }
 tr.not-run { color: #888; }
+tr.entry td { font-style: italic; }
 td.chaotic { background: #f4f0ff; }
 .note { background: #fff3cd; padding: 0.5em; }
 caption { caption-side: bottom; text-align: left; padding-top: 0.5em; font-size: 0.95em; }
@@ -117,6 +120,7 @@ def _ranking_table(scores: Scores) -> str:
             _num(row["failed"] + row["diverged"]),
         ]
         cls = "gate-fail" if row["gate"] else "gate-pass"
+        cls += "" if row.get("in_field", True) else " entry"
         tds = []
         for k, (txt, key) in enumerate(zip(cells, keys, strict=True)):
             c = "text" if types[k] == "text" else ("text gate" if k == 2 else "")
@@ -258,8 +262,11 @@ def html_page(
     ]
     if lock_note(scores):
         parts.append(f'<p class="note">{_md_inline(lock_note(scores))}</p>')
+    if quick_note(scores):
+        parts.append(f'<p class="note" id="quick">{_md_inline(quick_note(scores))}</p>')
     parts += [
         f"<p>{_md_inline(header_line(scores))}</p>",
+        f'<p id="field">{_md_inline(field_text(scores))}</p>',
         _ranking_table(scores),
         "<h2>Gate failures</h2>",
         _gate_list(scores),

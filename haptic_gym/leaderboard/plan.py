@@ -18,12 +18,27 @@ CONTROLLER_COST = {"qp": 1.5}
 AGENT_COST = 1.75
 
 
+#: The name in ``--controllers`` that stands for every built-in PC.
+ALL = "all"
+
+
+def reference_field() -> tuple[str, ...]:
+    """The leaderboard's reference field: every built-in PC
+    (:data:`haptic_gym.passivity.BUILTIN`, ``none`` included). Every run runs (or reuses) its
+    episodes, scores every cell against them and counts ranks within them
+    (:func:`haptic_gym.leaderboard.scoring.score`)."""
+    from haptic_gym.passivity import BUILTIN
+
+    return tuple(BUILTIN)
+
+
 def resolve_controllers(names: Sequence[str] | None) -> tuple[list[str], dict[str, str]]:
     """The controllers to run and the ones that cannot be run.
 
     Args:
-        names: Registry names or ``"package.module:Class"`` paths; ``None`` for every registered
-            controller (plug-ins that fail to load are reported as broken).
+        names: Registry names or ``"package.module:Class"`` paths (``all``: every built-in,
+            :func:`reference_field`); ``None`` for every registered controller (plug-ins that
+            fail to load are reported as broken).
 
     Returns:
         ``(controllers, errors)``: all names, in order, and ``{name: message}`` for the broken.
@@ -37,7 +52,10 @@ def resolve_controllers(names: Sequence[str] | None) -> tuple[list[str], dict[st
                 names.append(ep.name)  # a plug-in that failed to load: report it
     out: list[str] = []
     errors: dict[str, str] = {}
+    expanded: list[str] = []
     for n in names:
+        expanded += list(reference_field()) if n.strip() == ALL else [n]
+    for n in expanded:
         n = n.strip()
         if not n or n in out:
             continue

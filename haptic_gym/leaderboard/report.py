@@ -24,10 +24,12 @@ from typing import Any
 
 from haptic_gym.leaderboard.report_text import (
     cell_labels,
+    field_text,
     fmt_number,
     header_line,
     lock_note,
     problems_markdown,
+    quick_note,
     ranking_text,
     table_head,
     table_rows,
@@ -95,7 +97,10 @@ def markdown_report(
     parts = [f"# Leaderboard: {scores.suite['suite']}", ""]
     if lock_note(scores):
         parts += [f"> {lock_note(scores)}", ""]
-    parts += [header_line(scores), "", markdown_table(scores), "", ranking_text(scores)]
+    if quick_note(scores):
+        parts += [f"> {quick_note(scores)}", ""]
+    parts += [header_line(scores), "", field_text(scores), "", markdown_table(scores), ""]
+    parts += [ranking_text(scores)]
     gate = gate_markdown(scores)
     if gate:
         parts += ["", "## Gate failures (cell, value)", "", gate]
@@ -135,6 +140,7 @@ def scores_json(
             "rank": r["rank"],
             "controller": r["controller"],
             "tied": r["tied"],
+            "in_field": r.get("in_field", True),
             "score": r["score"].to_dict(),
             "n_gate": r["n_gate"],
             "gate": [g | {"value": _jnum(g["value"])} for g in r["gate"]],
@@ -150,6 +156,10 @@ def scores_json(
         "versions": scores.versions,
         "environment": scores.environment,
         "rule": scores.rule,
+        "field": list(scores.reference_field),
+        "field_note": field_text(scores),
+        "quick": bool(quick_note(scores)),
+        "quick_note": quick_note(scores),
         "caption": ranking_text(scores),
         "ranking": [row(r) for r in scores.ranking],
         "poi": scores.poi,

@@ -101,10 +101,56 @@ def gate_cell(row: Mapping[str, Any]) -> str:
 
 
 def rank_label(row: Mapping[str, Any]) -> str:
-    """``3``, ``3=`` for a row tied with another, ``ref`` for an unranked reference."""
+    """``3``, ``3=`` for a row tied with another, ``ref`` for an unranked reference, ``(3)``
+    for an entry outside the reference field (the rank it would take among the field)."""
     if row.get("reference"):
         return "ref"
-    return f"{row['rank']}" + ("=" if row["tied"] else "")
+    label = f"{row['rank']}" + ("=" if row["tied"] else "")
+    return label if row.get("in_field", True) else f"({label})"
+
+
+def is_quick(scores: Scores) -> bool:
+    """Whether the scores are of a suite's ``--quick`` variant (``<name>+quick...``)."""
+    return "quick" in str(scores.suite.get("suite", "")).split("+")[1:]
+
+
+def quick_note(scores: Scores) -> str:
+    """The warning a ``--quick`` report carries ('' for any other run)."""
+    if not is_quick(scores):
+        return ""
+    q = scores.suite.get("quick") or {}
+    n = len(q.get("seeds", [0]))
+    return (
+        f"**--quick smoke test, not the full suite's verdicts**: every cell cut to "
+        f"{float(q.get('duration_s', 0.5)):g} s and {n} seed{'s' * (n != 1)}, so its cells, "
+        "gate verdicts, scores and ranks differ from the full suite's (a PC can fail the gate "
+        "in a short cell it passes in the full one, and the other way round). Run without "
+        "--quick for numbers to compare or submit."
+    )
+
+
+def field_text(scores: Scores) -> str:
+    """The reference field every score is measured against, in one line."""
+    ref = scores.reference_field
+    if not ref:
+        return (
+            "Reference field: none (no field member in this run): scores are normalized over "
+            "the controllers run together and may move when one joins."
+        )
+    entries = scores.entries
+    ent = (
+        f" Entries outside the field ({', '.join(f'`{c}`' for c in entries)}) are scored "
+        "against it and shown at the rank they would take among it, in parentheses: "
+        "`(3)`."
+        if entries
+        else ""
+    )
+    return (
+        f"Reference field ({len(ref)}): {', '.join(f'`{c}`' for c in ref)}. Every cell's "
+        "scores are normalized against the field's episodes of that cell and ranks are counted "
+        "within the field, so adding or removing an entry moves no other row's score or "
+        f"rank.{ent}"
+    )
 
 
 def table_head() -> list[str]:
@@ -142,13 +188,18 @@ def gate_text(rule: Mapping[str, Any]) -> str:
         "violation_share": "limit violations ≤ {} of the cell's ticks",
         "inversion_share": "pulling into the wall ≤ {} of the cell's contact ticks",
     }
+    relative = {
+        "energy_true_min": ("true energy deficit", "≤"),
+        "contact_force_mean": ("mean normal force rendered in contact", "≥"),
+    }
     out = []
     for g in rule.get("gate", []):
         w = words.get(g["metric"])
         ref = g.get("relative_to")
         if ref:
-            what = "true energy deficit" if g["metric"] == "energy_true_min" else g["metric"]
-            out.append(f"{what} ≤ {_pct(g['max'])} of `{ref}`'s in the same cell")
+            up = "≥" if g.get("better") == "higher" else "≤"
+            what, op = relative.get(g["metric"], (f"`{g['metric']}`", up))
+            out.append(f"{what} {op} {_pct(g['max'])} of `{ref}`'s in the same cell")
         elif g["metric"] == FAILURE_SHARE and g["max"] == 0.0:
             out.append(w)
         elif w and "{}" in w:
@@ -186,8 +237,9 @@ def ranking_text(scores: Scores) -> str:
         "Gate, per "
         f"cell (means over its seeds): {gate_text(rule)}; a gate failure is one cell failing "
         f"one check{notes}. Score of an episode, 0 (worst in its cell) to 1 (best): the "
-        f"weighted mean of {score_text(rule)}, each min–max normalized over every "
-        "controller's episodes of the cell; a failed episode scores 0. IQM: interquartile "
+        f"weighted mean of {score_text(rule)}, each min–max normalized against the reference "
+        "field's episodes of the cell, clipped to [0, 1] (an entry beyond the field's best "
+        "scores 1, beyond its worst 0); a failed episode scores 0. IQM: interquartile "
         "mean over all cells × seeds, "
         f"[{rule.get('confidence_level', 0.95):.0%} stratified bootstrap CI, seeds resampled "
         "within cells]. The metric columns are shown for reading, not ranked on; see "

@@ -46,7 +46,12 @@ from haptic_gym.harness.episode import EpisodeFn, episode_physics, resolve_episo
 from haptic_gym.harness.run import check_backend, progress_bar, reusable, run_pending
 from haptic_gym.harness.store import RESULTS_FILE, ResultsStore, record_key
 from haptic_gym.harness.versions import package_versions
-from haptic_gym.leaderboard.plan import episode_cost, prepare_suite, resolve_controllers
+from haptic_gym.leaderboard.plan import (
+    episode_cost,
+    prepare_suite,
+    reference_field,
+    resolve_controllers,
+)
 from haptic_gym.leaderboard.suite import DEFAULT_SUITE, Suite, SuiteEntry
 from haptic_gym.provenance import environment
 
@@ -60,7 +65,10 @@ class RunResult:
 
     Attributes:
         suite: The suite as run (variant applied, broken entries dropped).
-        controllers: Controllers asked for, in order.
+        controllers: Controllers run: the reference field, then the entries asked for that
+            are not in it, in order.
+        field: The reference field every cell is scored against (:func:`.plan.reference_field`
+            unless the caller gave another), run or reused like any other controller.
         controller_errors: ``{controller: message}`` for those that could not be run.
         entry_errors: ``{"scenario/device": message}`` for suite entries that could not be run.
         skipped: ``{label: reason}`` for cells this environment cannot run (an optional extra
@@ -94,6 +102,7 @@ class RunResult:
     environment: dict[str, Any] = field(default_factory=dict)
     backend: str = "local"
     jobs: int = 0
+    field: list[str] = field(default_factory=list)
 
     def scores(self) -> Any:
         """Score the records (:func:`haptic_gym.leaderboard.scoring.score`)."""
@@ -106,6 +115,7 @@ class RunResult:
             self.controller_errors,
             self.versions,
             self.environment,
+            field=self.field,
         )
 
 
@@ -125,11 +135,18 @@ def run_leaderboard(
     duration: float | None = None,
     cells: Sequence[str] | None = None,
     refine: int | None = None,
+    field: Sequence[str] | None = None,
 ) -> RunResult:
     """Run every controller over a suite, resuming from ``<out>/results.jsonl``.
 
+    The reference field (``field``, by default every built-in PC) is always run with the
+    controllers asked for: its episodes are reused from ``<out>/results.jsonl`` where they are
+    stored with the same versions, else run, so a run of one plug-in scores it against the same
+    field as a run of everything, gated against ``none``.
+
     Args:
-        controllers: Names or ``"package.module:Class"`` paths; ``None`` for all registered.
+        controllers: Names or ``"package.module:Class"`` paths (``all``: every built-in);
+            ``None`` for all registered. They are added to the field's run.
         suite: Suite name (``suite-v0``), path to a suite ``.json``, or a :class:`Suite`.
         seeds: Seeds per entry (see :meth:`Suite.with_seeds`); ``None`` keeps the suite's.
         out: Output folder; the results file lives there.
@@ -151,6 +168,8 @@ def run_leaderboard(
         refine: Run on the suite's physics refined this many times
             (:meth:`~haptic_gym.leaderboard.suite.Suite.with_refinement`);
             ``<name>+refine<N>``, stored under that name.
+        field: The reference field (``None``: :func:`.plan.reference_field`); for tests and
+            custom studies.
 
     Returns:
         The :class:`RunResult`; ``.scores()`` scores it.
@@ -165,7 +184,11 @@ def run_leaderboard(
         resolve_episode_fn(episode_fn)  # a bad path is refused before anything runs
     t0 = time.perf_counter()
     s, entry_errors, skipped = prepare_suite(suite, seeds, quick, sensing, duration, cells, refine)
-    names, cerr = resolve_controllers(controllers)
+    ref = list(reference_field() if field is None else dict.fromkeys(field))
+    asked, cerr = resolve_controllers(controllers)
+    names, more_err = resolve_controllers([*ref, *asked])
+    cerr |= more_err
+    ref = [c for c in ref if c not in cerr]
     runnable = [c for c in names if c not in cerr]
     plan = s.episodes(runnable)
     versions = package_versions(episode_fn)
@@ -222,6 +245,7 @@ def run_leaderboard(
         environment=environment(physics=episode_physics(s.sensing, s.physics)),
         backend=backend,
         jobs=jobs,
+        field=ref,
     )
 
 
