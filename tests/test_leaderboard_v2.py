@@ -162,7 +162,7 @@ def test_duration_variant_accepts_every_whole_number_of_operator_steps(n):
 
 def test_sensing_axis_keeps_records_and_cells_apart_and_resumes(tmp_path):
     kw = dict(suite="suite-v2", cells=["approach-hold/equal"], seeds=3, out=tmp_path, jobs=0,
-              episode_fn=FAKE, progress=False)  # fmt: skip
+              episode_fn=FAKE, progress=False, field=["tdpa"])  # fmt: skip
     res = run_leaderboard(["tdpa"], **kw)
     assert res.n_run == 6 and res.n_scored == 6
     recs = ResultsStore(tmp_path / RESULTS_FILE).load()
@@ -193,7 +193,8 @@ def test_sensing_axis_keeps_records_and_cells_apart_and_resumes(tmp_path):
 
 
 def test_a_partial_run_is_reused_by_the_whole_suite(tmp_path):
-    kw = dict(suite="suite-v2", quick=True, out=tmp_path, jobs=0, episode_fn=FAKE, progress=False)
+    kw = dict(suite="suite-v2", quick=True, out=tmp_path, jobs=0, episode_fn=FAKE, progress=False,
+              field=["tdpa"])  # fmt: skip
     part = run_leaderboard(["tdpa"], **kw, cells=["tap", "agent:stressor-prioritized"])
     assert part.n_run == 4
     whole = run_leaderboard(["tdpa"], **kw)
@@ -221,8 +222,9 @@ def test_agent_cells_are_skipped_not_failed_without_the_rl_extra(tmp_path, monke
     assert "needs the rl extra: pip install 'haptic-gym[rl]'" in err
     assert "6 cells skipped" in err
     rep = json.loads((tmp_path / "leaderboard.json").read_text())
-    row = rep["ranking"][0]
-    assert (row["controller"], row["failed"], row["episodes"]) == ("none", 0, 12)
+    row = next(r for r in rep["ranking"] if r["controller"] == "none")  # the field's reference
+    assert (row["failed"], row["episodes"]) == (0, 12)
+    assert len(rep["ranking"]) == 10 and rep["quick"]  # the built-in field ran with it
 
 
 def _needs_extra(**kw):
@@ -255,8 +257,12 @@ def test_a_worker_without_an_extra_skips_the_cell_and_stores_nothing(tmp_path, m
 def test_exit_status_is_1_when_nothing_was_scored(tmp_path, capsys, monkeypatch):
     base = ["leaderboard", "--suite", "suite-v0", "--quick", "--cells", "tap", "--jobs", "0",
             "--no-progress", "--no-figures", "--episode-fn", FAKE]  # fmt: skip
+    # a plug-in that fails everywhere: the reference field it runs with is still scored
     rc = _main([*base, "--controllers", T + "RaisingController", "--out", str(tmp_path / "a")])
-    assert rc == 1 and "nothing was scored" in capsys.readouterr().err
+    assert rc == 0 and "nothing was scored" not in capsys.readouterr().err
+    rep = json.loads((tmp_path / "a" / "leaderboard.json").read_text())
+    row = next(r for r in rep["ranking"] if r["controller"] == T + "RaisingController")
+    assert row["failed"] == row["episodes"] == 1 and not row["in_field"]
     rc = _main([*base, "--controllers", "tdpa", "--out", str(tmp_path / "b")])
     assert rc == 0 and "nothing was scored" not in capsys.readouterr().err
     _hide_rl(monkeypatch)  # every cell skipped
@@ -277,7 +283,8 @@ def test_repairs_and_reuse_are_printed_on_the_console(tmp_path, capsys):
     path.write_bytes(lines[0] + lines[1][:40] + b"\n" + b"".join(lines[2:]))  # one torn line
     assert _main(argv) == 0
     err = capsys.readouterr().err
-    assert "1 bad line repaired, 2 episodes reused, 1 run, 0 cells skipped; 3 episodes" in err
+    # the built-in field (ten PCs) runs with tdpa: 30 episodes, one of them torn
+    assert "1 bad line repaired, 29 episodes reused, 1 run, 0 cells skipped; 30 episodes" in err
 
 
 def test_cli_parses_the_partial_run_options():
@@ -425,7 +432,7 @@ def test_agreement_is_symmetric_and_follows_the_tolerance(a, d, atol, rtol):
 def _tiny_results(tmp_path: Path) -> Path:
     run_leaderboard(["tdpa", "prioritized-box"], "suite-v2", quick=True,
                     cells=["approach-hold", "tap"], out=tmp_path, jobs=0, episode_fn=FAKE,
-                    progress=False)  # fmt: skip
+                    progress=False, field=["tdpa", "prioritized-box"])  # fmt: skip
     return tmp_path / RESULTS_FILE
 
 
@@ -526,7 +533,7 @@ def test_refined_variant_runs_finer_physics_under_its_own_records(tmp_path):
         with pytest.raises(ValueError, match="refine must be an integer from 1 to 8"):
             v2.with_refinement(bad)
     kw = dict(suite="suite-v2", cells=["approach-hold/equal"], seeds=1, out=tmp_path, jobs=0,
-              episode_fn=FAKE, progress=False)  # fmt: skip
+              episode_fn=FAKE, progress=False, field=["tdpa"])  # fmt: skip
     assert run_leaderboard(["tdpa"], **kw).n_run == 2
     res = run_leaderboard(["tdpa"], refine=4, **kw)
     assert res.n_run == 2 and res.n_reused == 0  # not the unrefined episodes

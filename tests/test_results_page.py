@@ -39,7 +39,7 @@ def page(tmp_path_factory) -> Path:
     path = tmp / "suite-page.json"
     path.write_text(json.dumps(suite))
     res = run_leaderboard([*RANKED, BROKEN], str(path), out=tmp, jobs=0, episode_fn=FAKE,
-                          progress=False)  # fmt: skip
+                          progress=False, field=RANKED)  # fmt: skip
     paths = write_reports(res.scores(), tmp, res.entry_errors, {"episodes run": res.n_run})
     return paths["html"]
 
