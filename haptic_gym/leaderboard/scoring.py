@@ -408,7 +408,8 @@ def rank_rows(
     comes after every number. Rows with the same number of gate failures and scores equal
     within ``rel_tol`` share a rank and are listed by name. The ``references`` (the controllers
     a gate check is measured against, ``none`` for passivity) are not ranked: they come last, by
-    name, marked ``reference`` (their ``rank`` goes on counting, for sorting only).
+    name, marked ``reference`` (their ``rank`` goes on counting the field's rows, for sorting
+    only).
 
     Ranks are counted within the ``field``: a field member's rank is its place among the
     field's ranked rows only, and an entry outside the field (``in_field`` False) gets the rank
@@ -436,7 +437,7 @@ def rank_rows(
         mine = next(x for x in alone if x["controller"] == e["controller"])
         out.append(mine | {"in_field": False})
     out.sort(key=lambda r: (*_key(r), not r["in_field"], str(r["controller"])))
-    n = len(out)
+    n = len(members)  # a reference's sorting rank counts the field only, like every rank
     apart = sorted((r for r in rows if r["controller"] in refs), key=lambda r: r["controller"])
     return out + [
         dict(r)
