@@ -272,7 +272,7 @@ def test_a_record_of_another_machine_is_reused_and_verify_names_the_difference(
     here = machine()
     path = "fma" if here["libm_path"] == "sse2" else "sse2"  # another libm path than here's
     there = here | {"cpu": "Other CPU", "libm_path": path}
-    kw = {"out": tmp_path, "jobs": 0, "episode_fn": FAKE, "progress": False}
+    kw = {"out": tmp_path, "jobs": 0, "episode_fn": FAKE, "progress": False, "field": ["tdpa"]}
     with monkeypatch.context() as mp:
         mp.setattr(provenance, "machine", lambda: dict(there))
         first = run_leaderboard(["tdpa"], str(suite), **kw)

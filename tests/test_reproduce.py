@@ -37,7 +37,7 @@ def _main(argv: list[str]) -> int:
 def _run(out: Path, controllers=("tdpa", "prioritized-box", "none")) -> Path:
     cells = ["approach-hold/equal/ideal", "tap/weak-j2/ideal"]
     run_leaderboard(list(controllers), "suite-v3", cells=cells, seeds=4, duration=0.2, out=out,
-                    jobs=0, episode_fn=FAKE, progress=False)  # fmt: skip
+                    jobs=0, episode_fn=FAKE, progress=False, field=list(controllers))  # fmt: skip
     return out / RESULTS_FILE
 
 

@@ -57,7 +57,8 @@ def fake_episode(
 
     Returns:
         ``energy_true_min`` (J), ``violation_share``, ``violation_impulse`` (N·m·s),
-        ``force_rms_error`` (N), ``inversion_share``, ``chatter_share`` (ticks whose applied
+        ``force_rms_error`` (N), ``inversion_share``, ``contact_force_mean`` (mean |command| along
+        z, N), ``chatter_share`` (ticks whose applied
         force jumps by more than half its limit), ``diverged`` (always 0), ``ticks``,
         ``wall_time_s`` (s).
 
@@ -97,6 +98,7 @@ def fake_episode(
         "violation_impulse": float(excess.sum() * _TS),
         "force_rms_error": float(np.sqrt(np.mean(np.sum((cmd - f_ref) ** 2, axis=1)))),
         "inversion_share": float(pulls.mean()),
+        "contact_force_mean": float(np.mean(np.abs(cmd[:, 2]))),
         "chatter_share": float(np.mean(jumps > 0.5)),
         "diverged": 0.0,
         "ticks": float(n),
