@@ -226,3 +226,27 @@ def test_the_example_plugin_scores_the_same_across_the_boundary(tmp_path, monkey
     assert isolated["error"] is None and isolated["isolation"] == "process"
     assert isolated["metrics"]["contact_share"] > 0.0
     _same_metrics(isolated, trusted)
+
+
+def test_a_trusted_run_marks_its_plugin_rows_in_process(tmp_path):
+    """--trusted-plugins rows say so in the table and the JSON; the default run's do not, and
+    a trusted run does not reuse the isolated run's records of the plug-in (nor the reverse)."""
+    import json
+
+    from haptic_gym.leaderboard.report import write_reports
+    from haptic_gym.leaderboard.runner import run_leaderboard
+    from tests.test_leaderboard import CELLS, FAKE, write_suite
+
+    suite = write_suite(tmp_path, CELLS[:1], seeds=(0,), duration=0.1)
+    kw = dict(suite=str(suite), out=tmp_path / "o", jobs=0, episode_fn=FAKE, progress=False,
+              field=["none", "tdpa"])  # fmt: skip
+    plug = "hostile_pcs:Prints"
+    iso = run_leaderboard(["tdpa", plug], **kw)
+    trusted = run_leaderboard(["tdpa", plug], **kw, isolation=IsolationSettings(mode="in-process"))
+    assert trusted.n_run == 1 and trusted.n_reused == 2  # only the plug-in's episode again
+    for res, marked in ((iso, False), (trusted, True)):
+        paths = write_reports(res.scores(), tmp_path / ("t" if marked else "i"), figures=False)
+        md = paths["md"].read_text()
+        assert (f"{plug} (in-process)" in md) is marked
+        rows = {r["controller"]: r for r in json.loads(paths["json"].read_text())["ranking"]}
+        assert rows[plug]["in_process"] is marked and rows["tdpa"]["in_process"] is False

@@ -143,6 +143,7 @@ def scores_json(
             "controller": r["controller"],
             "tied": r["tied"],
             "in_field": r.get("in_field", True),
+            "in_process": r.get("in_process", False),
             "score": r["score"].to_dict(),
             "n_gate": r["n_gate"],
             "gate": [g | {"value": _jnum(g["value"])} for g in r["gate"]],

@@ -162,7 +162,8 @@ def table_rows(scores: Scores) -> list[list[str]]:
     """The ranking table's cells as text, best row first, then controllers not run."""
     out = []
     for row in scores.ranking:
-        cells = [rank_label(row), row["controller"], gate_cell(row), format_score(row["score"])]
+        name = row["controller"] + (" (in-process)" if row.get("in_process") else "")
+        cells = [rank_label(row), name, gate_cell(row), format_score(row["score"])]
         cells += [format_stat(row["metrics"].get(m), f) for m, _, f in COLUMNS]
         cells.append(f"{row['failed'] + row['diverged']}/{row['episodes']}")
         out.append(cells)

@@ -485,7 +485,7 @@ class Scores:
             ``controller``, ``score`` (Stat: the IQM with its stratified-bootstrap interval,
             ``n`` = episodes), ``gate`` (list of :func:`gate_failures`), ``n_gate``,
             ``metrics`` ({name: Stat}, overall), ``failure_share``, ``episodes``, ``failed``,
-            ``diverged``.
+            ``diverged``, ``in_process`` (a plug-in a trusted run scored in-process).
         cells: ``{controller: {"scenario/device": {metric: Stat}}}``, incl. ``score`` (the
             cell's normalized score, mean across seeds) and ``failure_share``.
         episode_scores: ``{controller: {cell: [score per seed]}}``, the normalized scores the
@@ -667,6 +667,8 @@ def score(
             vals[c] = np.vstack(rows_) if rows_ else np.zeros((0, len(idx)))
         for c, sc in cell_scores(vals, specs, ref_field or None).items():
             ep[c][e.label] = [float(x) for x in sc]
+    # plug-ins a trusted run scored in its own processes: marked on every report
+    in_process = {r["controller"] for r in records if r.get("isolation") == "in-process"}
     rows: list[dict[str, Any]] = []
     for c in runnable:
         cube, n = cubes[c], counts[c]
@@ -697,6 +699,7 @@ def score(
                 "episodes": planned,
                 "failed": n["failed"],
                 "diverged": n["diverged"],
+                "in_process": c in in_process,
             }
         )
     cv = {
