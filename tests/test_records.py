@@ -192,7 +192,7 @@ def test_the_cli_says_in_one_line_where_the_removed_lines_went(tmp_path, capsys)
 def _run24(out: Path, reports: bool = True) -> Path:
     res = run_leaderboard(["tdpa", "prioritized-box", "none"], "suite-v2", quick=True,
                           cells=["approach-hold", "tap"], out=out, jobs=0, episode_fn=FAKE,
-                          progress=False)  # fmt: skip
+                          progress=False, field=["none", "tdpa", "prioritized-box"])  # fmt: skip
     assert len(res.records) == 24
     if reports:
         write_reports(res.scores(), out, figures=False)
@@ -326,7 +326,7 @@ def test_an_edited_plugin_reruns_and_an_unchanged_one_is_reused(tmp_path, monkey
     _forget("mypcs")
     pc = "mypcs.pc:MyPC"
     kw = dict(suite="suite-v2", quick=True, cells=["approach-hold"], out=tmp_path / "out",
-              jobs=0, episode_fn=FAKE, progress=False)  # fmt: skip
+              jobs=0, episode_fn=FAKE, progress=False, field=["tdpa"])  # fmt: skip
     first = run_leaderboard([pc, "tdpa"], **kw)
     n = len(first.records) // 2  # episodes per controller
     assert n >= 4 and first.n_run == 2 * n and first.n_reused == 0 and not first.controller_errors

@@ -89,6 +89,14 @@ def confine() -> str:
     return "seccomp"
 
 
+def _shown(f: Any) -> str:
+    """A bad command as JSON (its numbers) or, failing that, its ``repr`` (200 characters)."""
+    try:
+        return json.dumps(np.asarray(f, dtype=float).tolist())
+    except (TypeError, ValueError):
+        return repr(f)[:200]
+
+
 def _send(w: int, resp: np.ndarray, status: float, text: str = "") -> None:
     data = text.encode("utf-8", "replace")[:65536]
     resp[0] = status
@@ -145,6 +153,7 @@ def main() -> None:
         REQ_SIZE,
         RESP_SIZE,
         ST_BAD,
+        ST_BAD_CMD,
         ST_EXIT,
         ST_HELLO,
         ST_RAISED,
@@ -203,7 +212,11 @@ def main() -> None:
                     dx_buf if req[R_DX] else None,
                     held_buf if req[R_HELD] else None,
                 )
-                cmd[:] = res.f_cmd  # a command that is not three numbers raises here
+                try:
+                    cmd[:] = res.f_cmd  # no f_cmd (not a Dissipation) is a bad command too
+                except (AttributeError, TypeError, ValueError):  # not three numbers: say so
+                    _send(w, resp, ST_BAD_CMD, _shown(getattr(res, "f_cmd", res)))
+                    continue
                 tail[:] = (res.energy, res.dissipated, res.alpha, res.alpha_o, pc.energy)
                 os.write(w, ok)
             elif op == OP_RESET:

@@ -63,7 +63,7 @@ OP_STEP, OP_RESET, OP_QUIT = 1.0, 2.0, 3.0
 R_DX, R_HELD, R_PULL_OP, R_PULL, R_INERTIA_OP, R_INERTIA = 16, 17, 18, 19, 22, 23
 #: Pull op: 0 no change, 1 ``None``, 2 the vector in ``R_PULL``.
 #: Inertia op: 0 keep, 1 ``None``, 2 a scalar in ``R_INERTIA``, 3 a 3x3 matrix (row-major).
-ST_OK, ST_RAISED, ST_EXIT, ST_HELLO, ST_BAD = 0.0, 1.0, 2.0, 3.0, 4.0
+ST_OK, ST_RAISED, ST_EXIT, ST_HELLO, ST_BAD, ST_BAD_CMD = 0.0, 1.0, 2.0, 3.0, 4.0, 5.0
 #: The longest text a child may send (bytes); longer is a protocol violation.
 MAX_TEXT = 65536
 
@@ -232,7 +232,7 @@ class _Child:
                 self.fail_died(doing)
             got += k
         status = self.resp[0]
-        if status in (ST_RAISED, ST_EXIT, ST_HELLO, ST_BAD):
+        if status in (ST_RAISED, ST_EXIT, ST_HELLO, ST_BAD, ST_BAD_CMD):
             n = self.resp[1]
             if not (0 <= n <= MAX_TEXT and n == int(n)):
                 self.fail(f"announced a message of {n!r} bytes")
@@ -419,6 +419,7 @@ class IsolatedController:
         if status != ST_OK:
             self._raise(status, c, "reset")
         self._energy = float(energy)
+        self._res.f_cmd = c.resp[1:4]  # after a bad command, the view again
         self._n = 0
         self._t_end = time.monotonic() + self.settings.episode_timeout
         req[0] = OP_STEP
@@ -460,7 +461,8 @@ class IsolatedController:
         Raises:
             PluginFailure: the child failed, missed its deadline, or the episode overran its
                 wall-clock limit.
-            RuntimeError: the plug-in's ``step`` raised (its type and message, one line).
+            RuntimeError: the plug-in's ``step`` raised: a subclass named as the plug-in's
+                exception type, with its message (one line).
         """
         req = self._req
         req[1:4] = f_ref
@@ -489,9 +491,15 @@ class IsolatedController:
         self._first = False  # the first call of a new child may load compiled code
         req[R_PULL_OP] = 0.0
         req[R_INERTIA_OP] = 0.0
-        if status != ST_OK:
-            self._raise(status, c, "step")
         res = self._res
+        if status != ST_OK:
+            if status == ST_BAD_CMD:  # not three numbers: the loop names it, as in-process
+                try:
+                    res.f_cmd = json.loads(c.text)
+                except ValueError:
+                    res.f_cmd = c.text
+                return res
+            self._raise(status, c, "step")
         _, _, _, _, res.energy, res.dissipated, res.alpha, res.alpha_o, self._energy = (
             c.resp.tolist()
         )
@@ -512,14 +520,28 @@ class IsolatedController:
 
     def _raise(self, status: float, c: _Child, call: str) -> None:
         msg = " ".join(c.text.split())[:300]
-        if status == ST_RAISED:
-            raise RuntimeError(msg)
+        if status == ST_RAISED:  # "Type: message": raised here under the plug-in's type name
+            kind, _, text = msg.partition(": ")
+            raise _remote_error(kind)(text)
         c.kill()
         if status == ST_EXIT:
             raise PluginFailure(
                 f"the plug-in {self.spec!r} tried to end its process in {call}: {msg}"
             )
         raise PluginFailure(f"the plug-in {self.spec!r} failed in {call}: {msg}")
+
+
+_REMOTE_ERRORS: dict[str, type] = {}
+
+
+def _remote_error(kind: str) -> type:
+    """An exception class named as the one the plug-in raised in its process (a
+    ``RuntimeError`` here), so that the loop's message names the plug-in's own type."""
+    name = kind if kind.isidentifier() else "PluginError"
+    cls = _REMOTE_ERRORS.get(name)
+    if cls is None:
+        cls = _REMOTE_ERRORS[name] = type(name, (RuntimeError,), {"__module__": __name__})
+    return cls
 
 
 def _log_path(spec: str, log_dir: str | None) -> str:
