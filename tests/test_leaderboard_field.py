@@ -156,8 +156,9 @@ def test_reference_builtins_score_as_before_and_none_fails_the_rendering_check(r
 def test_a_pc_that_drops_the_wall_fails_the_rendering_check_everywhere(reference):
     """Records of a PC that renders no force once in deficit (the mean contact force 0.13 N of
     none's 28 N, measured on approach-hold/equal; see the slow test): none's records with the
-    force gone. It passes passivity, limits and pulling, fails rendering in every cell and
-    ranks after every built-in that passes more cells; it moves no built-in's score."""
+    force gone. It would pass passivity, limits and pulling; it fails rendering in every cell,
+    which disqualifies the cell (every other check fails with it, as for a failed episode), so
+    it ranks after every built-in; it moves no built-in's score."""
     recs, suite = reference
     drop = []
     for r in recs:
@@ -169,10 +170,14 @@ def test_a_pc_that_drops_the_wall_fails_the_rendering_check_everywhere(reference
     base = score(recs, suite, list(BUILTIN))
     sc = score(recs + drop, suite, [*BUILTIN, "drop-wall"])
     row = next(r for r in sc.ranking if r["controller"] == "drop-wall")
-    assert {g["check"] for g in row["gate"]} == {"rendering"}
-    assert row["n_gate"] == len(suite.entries) and not row["in_field"]
+    own = [g for g in row["gate"] if not g.get("because")]
+    assert {g["check"] for g in own} == {"rendering"} and len(own) == len(suite.entries)
+    assert all(g["because"] == "rendering" for g in row["gate"] if g not in own)
+    assert row["n_gate"] == len(suite.entries) * len(suite.scoring["gate"])
+    assert not row["in_field"]
     passing = next(r for r in sc.ranking if r["controller"] == "prioritized-active-set")
-    assert passing["n_gate"] == 0 and passing["rank"] == 1 and row["rank"] > 1
+    assert passing["n_gate"] == 0 and passing["rank"] == 1
+    assert row["rank"] > max(r["rank"] for r in sc.ranking if r["in_field"] and not r["reference"])
     for c in BUILTIN:
         assert sc.episode_scores[c] == base.episode_scores[c]
 

@@ -58,7 +58,10 @@ def gate_markdown(scores: Scores) -> str:
     for row in scores.ranking:
         per: dict[str, list[str]] = {}
         for g in row["gate"]:
-            v = "no number" if not math.isfinite(g["value"]) else fmt_number(g["value"])
+            if g.get("because"):
+                v = f"failed with {g['because']}: the wall was not rendered"
+            else:
+                v = "no number" if not math.isfinite(g["value"]) else fmt_number(g["value"])
             per.setdefault(g["check"], []).append(f"`{g['cell']}` ({v})")
         for check, where in per.items():
             out.append(f"- `{row['controller']}` {check}: " + ", ".join(where))
@@ -146,7 +149,7 @@ def scores_json(
             "in_process": r.get("in_process", False),
             "score": r["score"].to_dict(),
             "n_gate": r["n_gate"],
-            "gate": [g | {"value": _jnum(g["value"])} for g in r["gate"]],
+            "gate": [g | {"value": _jnum(g["value"]), "max": _jnum(g["max"])} for g in r["gate"]],
             "failure_share": r["failure_share"],
             "episodes": r["episodes"],
             "failed": r["failed"],

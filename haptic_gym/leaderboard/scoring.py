@@ -77,7 +77,7 @@ DEFAULT_SCORING: dict[str, Any] = {
          "label": "passivity",
          "unit": "true energy deficit as a share of the no-PC baseline's in the same cell"},
         {"metric": "contact_force_mean", "better": "higher", "max": 0.1, "relative_to": "none",
-         "label": "rendering",
+         "label": "rendering", "disqualifies": True,
          "unit": "mean normal force rendered in contact, at least this share of the no-PC "
                  "baseline's in the same cell"},
     ],
@@ -112,6 +112,10 @@ def _check_gate(gate: Any) -> None:
         ref = g.get("relative_to")
         if ref is not None and (not isinstance(ref, str) or not ref):
             raise ValueError(f"gate[{i}].relative_to must be a controller name, got {ref!r}")
+        if not isinstance(g.get("disqualifies", False), bool):
+            raise ValueError(
+                f"gate[{i}].disqualifies must be true or false, got {g['disqualifies']!r}"
+            )
 
 
 def _check_aggregate(agg: Any) -> None:
@@ -307,7 +311,9 @@ def gate_failures(
     fails when the cost is above ``max``, or, for a check with ``relative_to``, above ``max``
     times that controller's cost in the same cell. An undefined cost (no episode of the cell
     gave a number) fails. A relative check is skipped in a cell where the reference has no
-    number, and everywhere when the reference was not run.
+    number, and everywhere when the reference was not run. A failing check marked
+    ``disqualifies`` (the rendering check: the PC did not render the wall, so it did not do
+    the cell's task) fails every other check of the cell too, as a failed episode does.
 
     Args:
         cell_values: ``{cell label: {metric: cell mean}}``, including ``failure_share``.
@@ -323,6 +329,7 @@ def gate_failures(
     refs = references or {}
     out = []
     for cell, vals in cell_values.items():
+        first = len(out)
         for g in gate:
             sign = -1.0 if g.get("better", "lower") == "higher" else 1.0
             x = vals.get(g["metric"], math.nan)
@@ -341,8 +348,20 @@ def gate_failures(
                 label = str(g.get("label", g["metric"]))
                 out.append(
                     {"cell": cell, "check": label, "metric": g["metric"], "value": x,
-                     "max": sign * limit}
+                     "max": sign * limit, "disqualifies": bool(g.get("disqualifies"))}
                 )  # fmt: skip
+        mine = out[first:]
+        if any(f["disqualifies"] for f in mine):
+            failed = {f["check"] for f in mine}
+            by = next(f["check"] for f in mine if f["disqualifies"])
+            for g in gate:
+                label = str(g.get("label", g["metric"]))
+                if label not in failed:
+                    out.append(
+                        {"cell": cell, "check": label, "metric": g["metric"],
+                         "value": math.nan, "max": math.nan, "disqualifies": False,
+                         "because": by}
+                    )  # fmt: skip
     return out
 
 
