@@ -324,10 +324,12 @@ def test_ray_backend_gives_the_same_numbers_as_local(tmp_path):
               episode_fn=FAKE, progress=False)  # fmt: skip
     local = run_leaderboard(out=tmp_path / "local", **kw)
     ray_ = run_leaderboard(out=tmp_path / "ray", backend="ray", **kw)
-    assert ray_.n_run == 8 and ray_.backend == "ray"
+    n = len(ray_.controllers) * 2 * 2  # the field and the entries, 2 cells x 2 seeds
+    assert ray_.controllers == local.controllers and n == 40
+    assert ray_.n_run == n and ray_.backend == "ray"
     assert same_numbers(numbers(local), numbers(ray_))
     lines = (tmp_path / "ray" / RESULTS_FILE).read_bytes().count(b"\n")
-    assert lines == 8  # the driver wrote the results file: resume works the same
+    assert lines == n  # the driver wrote the results file: resume works the same
 
 
 # ----------------------------------------------------------------------------- plug-ins

@@ -213,8 +213,11 @@ def test_drop_wall_plugin_fails_the_rendering_check_on_real_episodes(tmp_path):
                           progress=False, field=["none", "prioritized-active-set"])  # fmt: skip
     sc = res.scores()
     rows = {r["controller"]: r for r in sc.ranking}
-    assert {g["check"] for g in rows[DROP]["gate"]} == {"rendering"}
-    assert rows[DROP]["n_gate"] == 2
+    own = [g for g in rows[DROP]["gate"] if not g.get("because")]
+    assert {g["check"] for g in own} == {"rendering"} and len(own) == 2  # both cells
+    # a failed rendering check disqualifies its cell: every other check fails with it
+    assert all(g["because"] == "rendering" for g in rows[DROP]["gate"] if g not in own)
+    assert rows[DROP]["n_gate"] == 2 * len(res.suite.scoring["gate"])
     assert not [g for g in rows["prioritized-active-set"]["gate"] if g["check"] == "rendering"]
     f = [sc.cells[c]["approach-hold/equal"]["contact_force_mean"].mean for c in (DROP, "none")]
     assert math.isfinite(f[1]) and f[0] < 0.1 * f[1]
