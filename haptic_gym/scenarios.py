@@ -11,6 +11,11 @@ stable-baselines3).
 Envs are built with ``gym.make("HapticWall-v0", ...)``, the way users make them, so that what
 the leaderboard scores is what users get.
 
+A trained operator's card file is a scenario too, ``agent:<path>.json`` (what
+``haptic-gym stress`` writes and ``haptic-gym leaderboard --agents`` adds to a suite): its
+card gives the motor preset, the length and the rate; only the safe card + weights format is
+read.
+
 Names are checked in one place: :func:`get_scenario` for scenarios,
 :func:`haptic_gym.device.settings.motor_preset` for motor presets (both through
 :func:`check_names`). The keyword ``device`` of these functions, and of the leaderboard's
@@ -180,6 +185,38 @@ def agent_scenarios() -> dict[str, Scenario]:
     return out
 
 
+def agent_file(name: object) -> str | None:
+    """The card path of an ``agent:<file>.json`` scenario (a trained operator outside the
+    shipped ones, e.g. one ``haptic-gym stress`` wrote), ``None`` for any other name."""
+    if isinstance(name, str) and name.startswith(AGENT_PREFIX) and name.endswith(".json"):
+        return name[len(AGENT_PREFIX) :]
+    return None
+
+
+def _file_agent_scenario(name: str, path: str) -> Scenario:
+    """The scenario of an agent card file: its card's motor preset, length and rate.
+
+    Raises:
+        ValueError: the file is missing or not a valid card (the card's own message).
+    """
+    from pathlib import Path
+
+    from haptic_gym.operators.trained import agent_card
+
+    if not Path(path).is_file():
+        raise ValueError(f"scenario {name!r}: no agent card file {path!r}")
+    card = agent_card(path)
+    env = card.get("env", {})
+    return Scenario(
+        name,
+        name,
+        float(env.get("episode_seconds", 2.0)),
+        device=str(env.get("device", "equal")),
+        env_kwargs={"operator_rate": float(env.get("operator_rate", 250.0))},
+        description=str(card.get("description", "")),
+    )
+
+
 def scenario_names() -> list[str]:
     """Every scenario name: the scripted ones, then ``agent:<name>`` for each shipped agent."""
     return [*SCRIPTED_SCENARIOS, *agent_scenarios()]
@@ -195,12 +232,17 @@ def __getattr__(name: str) -> Any:
 
 
 def get_scenario(name: str) -> Scenario:
-    """A scenario by name (agent scenarios are read from their cards on first use).
+    """A scenario by name (agent scenarios are read from their cards on first use; an
+    ``agent:<path>.json`` one from that card, every time).
 
     Raises:
-        ValueError: for an unknown name, listing the known ones.
+        ValueError: for an unknown name, listing the known ones; for a card file that is
+            missing or invalid, naming it.
     """
     sc = SCRIPTED_SCENARIOS.get(name) if isinstance(name, str) else None
+    path = agent_file(name)
+    if path is not None:
+        return _file_agent_scenario(name, path)  # type: ignore[arg-type]
     if sc is None and isinstance(name, str) and name.startswith(AGENT_PREFIX):
         sc = agent_scenarios().get(name)
     if sc is None:
@@ -258,7 +300,11 @@ def make_scenario_env(
     env = gym.make(
         env_id or ENV_ID, controller=controller, observer=observer, record_trace=True, **kw
     )
-    if sc.operator.startswith(AGENT_PREFIX):
+    if agent_file(sc.operator) is not None:
+        from haptic_gym.operators.trained import load_operator
+
+        op = load_operator(agent_file(sc.operator), **sc.operator_kwargs)  # the safe card
+    elif sc.operator.startswith(AGENT_PREFIX):
         from haptic_gym.operators.trained import load_agent
 
         op = load_agent(sc.operator[len(AGENT_PREFIX) :], **sc.operator_kwargs)

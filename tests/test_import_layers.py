@@ -94,6 +94,10 @@ SAME_LAYER_ALLOWED: dict[tuple[str, str], str] = {
     ("haptic_gym.tables", "haptic_gym.bench"): (
         "the README's controller-benchmark block is haptic_gym.bench's table, run on request"
     ),
+    ("haptic_gym.studies", "haptic_gym.leaderboard"): (
+        "the stress study (studies/stress) scores its learned operators on a leaderboard run "
+        "of a suite it writes, with the reference suite's cells, scoring and field"
+    ),
 }
 
 #: Modules that every import of a ``haptic_gym`` module executes, whatever its layer, with

@@ -381,6 +381,9 @@ def build_parser() -> argparse.ArgumentParser:
     from haptic_gym.cli.zwidth import add_zwidth_parsers
 
     add_zwidth_parsers(sub)
+    from haptic_gym.cli.stress import add_stress_parser
+
+    add_stress_parser(sub)
     return p
 
 

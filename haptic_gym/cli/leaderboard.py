@@ -115,6 +115,7 @@ def run_cli(args: argparse.Namespace) -> int:
     if args.controllers is not None:
         _names(args.controllers)
     cells = None if args.cells is None else _names(args.cells, "--cells")
+    agents = None if args.agents is None else _names(args.agents, "--agents")
     if args.address is not None and args.backend != "ray":
         raise ConfigError(f"--address {args.address!r} needs --backend ray")
     check_out_suite(out, args.suite, args.force)
@@ -136,6 +137,7 @@ def run_cli(args: argparse.Namespace) -> int:
             cells=cells,
             refine=args.refine,
             isolation=_isolation(args, out),
+            agents=agents,
         )
     except (SuiteError, RuntimeError) as exc:
         print(f"haptic-gym leaderboard: {exc}", file=sys.stderr)
@@ -273,6 +275,13 @@ def add_leaderboard_parser(sub: argparse._SubParsersAction) -> argparse.Argument
         help="only the cells these scenario, device or sensing names or globs select "
         "(a pattern with / matches scenario/device/sensing, e.g. 'agent:*', "
         "'approach-hold/equal', '*/*/realistic'); the suite runs as <name>+cells",
+    )
+    p.add_argument(
+        "--agents",
+        metavar="CARD,...",
+        help="add a cell agent:<card> for each trained operator's card file (.json with its "
+        ".pth; what haptic-gym stress and train-operator write), on the card's motor preset "
+        "and length, under each sensing preset of the suite; the suite runs as <name>+agents",
     )
     p.add_argument(
         "--duration",

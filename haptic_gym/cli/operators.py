@@ -86,6 +86,7 @@ def _train(args: argparse.Namespace) -> int:
     require_extra("rl", "train-operator")
     from haptic_gym.operators.training import (
         benchmark_training,
+        default_agent_name,
         format_benchmark,
         train_operator,
     )
@@ -102,7 +103,7 @@ def _train(args: argparse.Namespace) -> int:
     weights = _weights(args.weight)
     check_name(
         "agent name (--name; default <mode>-<against>-<algo>-s<seed>)",
-        args.name or f"{args.mode}-{args.against}-{args.algo}-s{args.seed}",
+        args.name or default_agent_name(args.mode, args.against, args.algo, args.seed),
     )
     res = train_operator(
         args.against,

@@ -17,7 +17,11 @@ from dataclasses import dataclass
 from datetime import datetime, timezone
 from typing import Any
 
-from haptic_gym.harness.versions import controller_versions, package_versions
+from haptic_gym.harness.versions import (
+    controller_versions,
+    package_versions,
+    scenario_versions,
+)
 from haptic_gym.provenance import environment
 
 EpisodeFn = Callable[..., Mapping[str, float]]
@@ -190,7 +194,8 @@ def run_one(episode: Mapping[str, Any], episode_fn: str | EpisodeFn | None = Non
         The record: the key fields, ``metrics`` (non-finite values as ``None``) or ``None``,
         ``error`` (``"Type: message"``) and ``traceback`` or ``None``, ``reason`` (why it
         diverged, e.g. the PC and its bad value; ``""`` if it did not), ``versions`` (with a
-        plug-in PC's source digest, :func:`~.versions.controller_versions`),
+        plug-in PC's source digest, :func:`~.versions.controller_versions`, and an agent
+        card file's, :func:`~.versions.scenario_versions`),
         ``environment``, ``wall_time_s`` (s) and ``finished`` (UTC, ISO 8601). An episode
         that needs an optional extra this worker lacks comes back ``skipped`` (the message)
         and ``transient`` (not stored; it is no failure of the controller).
@@ -235,7 +240,9 @@ def run_one(episode: Mapping[str, Any], episode_fn: str | EpisodeFn | None = Non
         "error": error,
         "traceback": tb,
         "reason": reason,
-        "versions": package_versions(episode_fn) | controller_versions(ep.controller),
+        "versions": package_versions(episode_fn)
+        | controller_versions(ep.controller)
+        | scenario_versions(ep.scenario),
         "environment": environment(physics=episode_physics(ep.sensing, physics)),
         "wall_time_s": time.perf_counter() - t0,
         "finished": datetime.now(timezone.utc).isoformat(timespec="seconds"),

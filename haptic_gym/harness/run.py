@@ -30,7 +30,13 @@ from typing import Any
 
 from haptic_gym.harness.episode import EpisodeFn
 from haptic_gym.harness.store import ResultsStore, record_key
-from haptic_gym.harness.versions import CONTROLLER_SOURCE, MATCHED_VERSIONS, controller_versions
+from haptic_gym.harness.versions import (
+    AGENT_SOURCE,
+    CONTROLLER_SOURCE,
+    MATCHED_VERSIONS,
+    agent_source,
+    controller_versions,
+)
 
 #: The backends :func:`run_pending` knows.
 BACKENDS = ("local", "ray")
@@ -61,7 +67,8 @@ def reusable(
 ) -> dict[tuple, dict[str, Any]]:
     """The stored records a run may reuse, by key: same :data:`MATCHED_VERSIONS`, the same
     plug-in source (:data:`CONTROLLER_SOURCE`, digested now: an edited plug-in's records are
-    not reused; a built-in's record has none and needs none), no error.
+    not reused; a built-in's record has none and needs none), the same agent card files
+    (:data:`AGENT_SOURCE`, likewise), no error.
 
     Reading the store repairs it (:meth:`ResultsStore.load`); the caller holds its lock.
 
@@ -75,14 +82,17 @@ def reusable(
     """
     done: dict[tuple, dict[str, Any]] = {}
     plugin: dict[str, str | None] = {}  # controller -> its source digest now (once per call)
+    agents: dict[str, str | None] = {}  # agent card cell -> its files' digest now
     for rec in store.load():
         got = rec.get("versions") or {}
         same = all(got.get(k) == versions[k] for k in MATCHED_VERSIONS)
         if same and not fresh and not rec.get("error"):
-            c = str(rec.get("controller"))
+            c, sc = str(rec.get("controller")), str(rec.get("scenario"))
             if c not in plugin:
                 plugin[c] = controller_versions(c).get(CONTROLLER_SOURCE)
-            if got.get(CONTROLLER_SOURCE) == plugin[c]:
+            if sc not in agents:
+                agents[sc] = agent_source(sc)
+            if got.get(CONTROLLER_SOURCE) == plugin[c] and got.get(AGENT_SOURCE) == agents[sc]:
                 done[record_key(rec)] = rec
     return done
 

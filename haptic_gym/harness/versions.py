@@ -5,6 +5,8 @@ A stored record (of the leaderboard, the Z-width sweep, any study on :mod:`hapti
 is reused only if the :data:`MATCHED_VERSIONS` of the running code match it, and, for a record
 of a plug-in PC, its :data:`CONTROLLER_SOURCE` (:func:`controller_source`) matches the plug-in's
 files as they are now: an edited plug-in's episodes run again, the built-ins' are unaffected.
+A record of an ``agent:<card>.json`` cell likewise carries :data:`AGENT_SOURCE`, the digest of
+the card and its weights.
 """
 
 from __future__ import annotations
@@ -22,6 +24,10 @@ MATCHED_VERSIONS = ("haptic_gym", "source", "mujoco", "numpy", "episode_fn")
 #: The ``versions`` field of a plug-in PC's record that holds :func:`controller_source` (absent
 #: for a built-in PC, whose code :func:`source_digest` covers). It must match too.
 CONTROLLER_SOURCE = "controller_source"
+#: The ``versions`` field of an ``agent:<card>.json`` cell's record that holds
+#: :func:`agent_source` (absent for the other scenarios, which :func:`source_digest` covers).
+#: It must match too: an agent trained again under the same file name runs again.
+AGENT_SOURCE = "agent_source"
 
 
 #: Files that cannot change what an episode records: the reports, figures and command lines
@@ -201,6 +207,35 @@ def controller_source(name: str) -> str | None:
             h.update(rel.as_posix().encode() + b"\0")
             h.update(hashlib.sha256(f.read_bytes()).digest())
     return h.hexdigest()[:16]
+
+
+def agent_source(scenario: str) -> str | None:
+    """SHA-256 (16 hex digits) of an ``agent:<card>.json`` scenario's card and the weights file
+    it names, ``None`` for any other scenario (the shipped agents are in
+    :func:`source_digest`). A file that cannot be read digests to a fixed value.
+
+    Example:
+        >>> agent_source("approach-hold") is None
+        True
+    """
+    prefix = "agent:"
+    if not (scenario.startswith(prefix) and scenario.endswith(".json")):
+        return None
+    card = Path(scenario[len(prefix) :])
+    h = hashlib.sha256()
+    try:
+        h.update(hashlib.sha256(card.read_bytes()).digest())
+        h.update(hashlib.sha256(card.with_suffix(".pth").read_bytes()).digest())
+    except OSError as exc:
+        h.update(f"<unreadable: {type(exc).__name__}>".encode())
+    return h.hexdigest()[:16]
+
+
+def scenario_versions(scenario: str) -> dict[str, str]:
+    """``{AGENT_SOURCE: digest}`` for an agent card file's cell, ``{}`` otherwise: what
+    :func:`~haptic_gym.harness.episode.run_one` adds to a record's ``versions``."""
+    digest = agent_source(scenario)
+    return {} if digest is None else {AGENT_SOURCE: digest}
 
 
 def controller_versions(name: str) -> dict[str, str]:

@@ -130,10 +130,11 @@ def prepare_suite(
     duration: float | None = None,
     cells: Sequence[str] | None = None,
     refine: int | None = None,
+    agents: Sequence[str] | None = None,
 ) -> tuple[Suite, dict[str, str], dict[str, str]]:
-    """Load a suite, apply ``--refine`` / ``--sensing`` / ``--quick`` / ``--seeds`` /
-    ``--duration`` / ``--cells`` (in that order), drop (and report) broken entries and skip
-    those this environment cannot run.
+    """Load a suite, apply ``--refine`` / ``--sensing`` / ``--agents`` / ``--quick`` /
+    ``--seeds`` / ``--duration`` / ``--cells`` (in that order), drop (and report) broken
+    entries and skip those this environment cannot run.
 
     Returns:
         ``(suite, entry_errors, skipped)``, the last two ``{label: message}``.
@@ -148,6 +149,8 @@ def prepare_suite(
             s = s.with_refinement(refine)
         if sensing is not None:
             s = s.with_sensing(sensing)
+        if agents is not None:
+            s = s.with_agents(agents)
         if quick:
             s = s.quick_variant()
         if seeds is not None:

@@ -140,6 +140,7 @@ def run_leaderboard(
     refine: int | None = None,
     field: Sequence[str] | None = None,
     isolation: IsolationSettings | None = None,
+    agents: Sequence[str] | None = None,
 ) -> RunResult:
     """Run every controller over a suite, resuming from ``<out>/results.jsonl``.
 
@@ -178,6 +179,8 @@ def run_leaderboard(
             IsolationSettings`); ``None``: each in a process of its own with the default
             deadlines, its output in ``<out>/plugin-logs/``. Built-in PCs always run here,
             compiled.
+        agents: Trained operators' card files to add as cells (``agent:<card>``, see
+            :meth:`~haptic_gym.leaderboard.suite.Suite.with_agents`); ``<name>+agents``.
 
     Returns:
         The :class:`RunResult`; ``.scores()`` scores it.
@@ -191,7 +194,9 @@ def run_leaderboard(
     if isinstance(episode_fn, str):
         resolve_episode_fn(episode_fn)  # a bad path is refused before anything runs
     t0 = time.perf_counter()
-    s, entry_errors, skipped = prepare_suite(suite, seeds, quick, sensing, duration, cells, refine)
+    s, entry_errors, skipped = prepare_suite(
+        suite, seeds, quick, sensing, duration, cells, refine, agents
+    )
     if isolation is None:
         isolation = IsolationSettings(log_dir=str(Path(out) / "plugin-logs"))
     isolate = isolation.mode == "process"

@@ -227,6 +227,40 @@ class Suite:
             entries.append(replace(e, seeds=tuple(seeds)))
         return self._variant(f"seeds{n}", tuple(entries))
 
+    def with_agents(self, cards: Sequence[str], seeds: Sequence[int] | None = None) -> Suite:
+        """This suite with a cell ``agent:<card>`` for each trained operator's card file, on
+        the card's motor preset and episode length, under each of the suite's sensing presets,
+        named ``<name>+agents`` (records still stored under :attr:`record_name`).
+
+        Args:
+            cards: Paths of agent cards (``<name>.json`` with its ``.pth`` beside it: the safe
+                format ``haptic-gym stress`` and ``train-operator`` write).
+            seeds: Seeds of the new cells (default: the suite's first entry's).
+
+        Raises:
+            ValueError: for no card, a missing or invalid card (named), or a card already a
+                cell of the suite.
+        """
+        from haptic_gym.scenarios import AGENT_PREFIX, get_scenario
+
+        if not cards:
+            raise ValueError("--agents needs at least one agent card file, got none")
+        use = tuple(int(x) for x in (seeds if seeds is not None else self.entries[0].seeds))
+        have = {e.cell_id for e in self.entries}
+        new = []
+        for card in cards:
+            name = AGENT_PREFIX + str(card)
+            if not str(card).endswith(".json"):
+                raise ValueError(f"--agents takes agent card files (.json), got {card!r}")
+            sc = get_scenario(name)  # refuses a missing or bad card, naming it
+            for sn in self.sensings:
+                cell = SuiteEntry(name, sc.device, sc.duration, use, sn)
+                if cell.cell_id in have:
+                    raise ValueError(f"--agents: {card!r} is already a cell of {self.name}")
+                have.add(cell.cell_id)
+                new.append(cell)
+        return self._variant("agents", (*self.entries, *new))
+
     def with_duration(self, seconds: float) -> Suite:
         """This suite with every episode ``seconds`` long, named ``<name>+<seconds>s`` (the
         suite itself when every entry already has that length).
@@ -434,7 +468,14 @@ def validate_suite(
         if not isinstance(sc, str) or not isinstance(dev, str):
             raise bad(f"{where}: scenario and device must be strings")
         if check_names and scenarios is not None and sc not in scenarios:
-            raise bad(f"{where}: unknown scenario {sc!r}; known: {', '.join(scenarios)}")
+            from haptic_gym.scenarios import agent_file, get_scenario
+
+            if agent_file(sc) is None:
+                raise bad(f"{where}: unknown scenario {sc!r}; known: {', '.join(scenarios)}")
+            try:  # a trained operator's card file: it must be there and be a valid card
+                get_scenario(sc)
+            except ValueError as exc:
+                raise bad(f"{where}: {exc}") from None
         if check_names and devices is not None and dev not in devices:
             raise bad(f"{where}: unknown device setting {dev!r}; known: {', '.join(devices)}")
         if isinstance(dur, bool) or not isinstance(dur, (int, float)) or not math.isfinite(dur):

@@ -22,8 +22,9 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -47,6 +48,7 @@ __all__ = [
     "ScaledObservation",
     "TrainResult",
     "benchmark_training",
+    "default_agent_name",
     "evaluate_operator",
     "make_training_env",
     "train_operator",
@@ -110,6 +112,7 @@ def env_config(
     episode_seconds: float = 2.0,
     operator_rate: float = 250.0,
     reward_weights: dict[str, float] | None = None,
+    sensing: str = "ideal",
 ) -> dict[str, Any]:
     """The ``HapticWall-v0`` settings an operator trains in (stored in its model card).
 
@@ -120,13 +123,15 @@ def env_config(
         episode_seconds: Episode length (s).
         operator_rate: Operator rate (Hz).
         reward_weights: Reward-term weights (``None`` = the env's defaults).
+        sensing: The device's sensing preset (``"ideal"``, the default, is not written, so
+            the cards made before the option read as they did).
     """
     from haptic_gym.device.settings import device_setting
 
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
     scales = device_setting(device)
-    return {
+    config = {
         "controller": against,
         "reward_mode": mode,
         "device": device,
@@ -136,6 +141,9 @@ def env_config(
         "operator_rate": float(operator_rate),
         "reward_weights": dict(reward_weights or {}),
     }
+    if sensing != "ideal":
+        config["sensing"] = sensing
+    return config
 
 
 def make_training_env(config: dict[str, Any]) -> gym.Env:
@@ -170,6 +178,19 @@ def make_vec(config: dict[str, Any], n_envs: int = 2, vec: str = "dummy"):
     if vec == "subproc":
         return SubprocVecEnv(fns, start_method="fork")
     return DummyVecEnv(fns)
+
+
+def default_agent_name(mode: str, against: str, algo: str, seed: int) -> str:
+    """``<mode>-<pc>-<algo>-s<seed>``, the PC spec made a valid name: every run of
+    characters outside letters, digits, ``-`` and ``_`` becomes one ``-`` (a plug-in
+    ``mypkg.pcs:MyPC`` gives ``adversarial-mypkg-pcs-MyPC-ppo-s0``).
+
+    Example:
+        >>> default_agent_name("adversarial", "mypkg.pcs:MyPC", "ppo", 0)
+        'adversarial-mypkg-pcs-MyPC-ppo-s0'
+    """
+    pc = re.sub(r"[^A-Za-z0-9_-]+", "-", str(against)).strip("-") or "pc"
+    return f"{mode}-{pc}-{algo}-s{int(seed)}"
 
 
 # ---------------------------------------------------------------------- callbacks
@@ -274,7 +295,38 @@ def _callbacks():
                 self._env.close()
                 self._env = None
 
-    return TqdmProgress, PeriodicEvaluation
+    class Budget(BaseCallback):
+        """Stops training at a wall-clock ``deadline`` (``time.time()``, s) and tells
+        ``on_steps`` how many env steps were taken, every ``every`` steps and at the end."""
+
+        def __init__(
+            self,
+            deadline: float | None,
+            on_steps: Callable[[int], None] | None,
+            every: int = 2048,
+        ) -> None:
+            super().__init__()
+            self.deadline, self.on_steps, self.every = deadline, on_steps, int(every)
+            self.stopped = False
+            self._told = 0
+
+        def _tell(self) -> None:
+            if self.on_steps is not None and self.num_timesteps > self._told:
+                self.on_steps(self.num_timesteps - self._told)
+                self._told = self.num_timesteps
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps - self._told >= self.every:
+                self._tell()
+            if self.deadline is not None and time.time() > self.deadline:
+                self.stopped = True
+                return False
+            return True
+
+        def _on_training_end(self) -> None:
+            self._tell()
+
+    return TqdmProgress, PeriodicEvaluation, Budget
 
 
 # ---------------------------------------------------------------------- training
@@ -376,6 +428,10 @@ def train_operator(
     progress: bool = True,
     net_arch: Sequence[int] = (64, 64),
     score_seeds: Sequence[int] = (0, 1, 2),
+    deadline: float | None = None,
+    on_steps: Callable[[int], None] | None = None,
+    sensing: str = "ideal",
+    card_extra: dict[str, Any] | None = None,
     **algo_kwargs: Any,
 ) -> TrainResult:
     """Train an operator against one passivity controller and export it.
@@ -388,7 +444,7 @@ def train_operator(
         seed: Seed of everything random in training.
         out: Output directory (``<name>.json`` + ``<name>.pth`` in the safe format, SB3's
             ``model.zip``, ``evaluations.json``); ``None`` writes nothing.
-        name: Agent name (default ``<mode>-<against>-<algo>-s<seed>``).
+        name: Agent name (default :func:`default_agent_name`).
         tensorboard: TensorBoard log directory (needs the ``tensorboard`` package).
         device: Device setting of the training env.
         episode_seconds: Training episode length (s).
@@ -403,6 +459,15 @@ def train_operator(
         net_arch: Hidden layer sizes of the policy (and value/critic) network.
         score_seeds: Seeds of the card's scores (scenario episodes against ``against``);
             empty for none.
+        deadline: Stop training at this wall-clock time (``time.time()``, s), whatever
+            ``timesteps`` says; the card's ``training.stopped_at_deadline`` says whether it
+            did. ``None``: no deadline.
+        on_steps: Called with the env steps taken since its last call (every PPO rollout of
+            2048 steps and at the end): a progress hook for a caller that trains several
+            operators at once.
+        sensing: The training env's sensing preset (:func:`env_config`).
+        card_extra: More fields for the card (e.g. ``stress``: the plan an operator belongs
+            to).
         **algo_kwargs: Overrides of :data:`PPO_DEFAULTS` / :data:`SAC_DEFAULTS`.
 
     Returns:
@@ -420,17 +485,20 @@ def train_operator(
     # the name becomes file names in out: refused before any training, not after
     name = check_name(
         "agent name (--name; default <mode>-<against>-<algo>-s<seed>)",
-        name or f"{mode}-{against}-{algo}-s{seed}",
+        name or default_agent_name(mode, against, algo, seed),
     )
     if threads is not None:
         torch.set_num_threads(threads)
-    config = env_config(against, mode, device, episode_seconds, reward_weights=reward_weights)
+    config = env_config(
+        against, mode, device, episode_seconds, reward_weights=reward_weights, sensing=sensing
+    )
     venv = make_vec(config, n_envs, vec)
     model = make_model(algo, venv, seed, net_arch, tensorboard, **algo_kwargs)
-    progress_cb, eval_cls = _callbacks()
+    progress_cb, eval_cls, budget_cls = _callbacks()
     bar = progress_cb(timesteps, desc=name) if progress else None
     evaluator = eval_cls(config, eval_every or max(timesteps // 10, 1), eval_episodes, progress=bar)
-    callbacks = [c for c in (bar, evaluator) if c is not None]
+    budget = budget_cls(deadline, on_steps) if deadline is not None or on_steps else None
+    callbacks = [c for c in (bar, evaluator, budget) if c is not None]
     t0 = time.perf_counter()
     model.learn(total_timesteps=int(timesteps), callback=callbacks, tb_log_name=name)
     wall = time.perf_counter() - t0
@@ -457,10 +525,12 @@ def train_operator(
             },
             "wall_time_s": round(wall, 2),
             "steps_per_s": round(steps / wall, 1),
+            "stopped_at_deadline": bool(budget is not None and budget.stopped),
         },
         "evaluations": evaluator.history,
         "versions": versions(),
         "environment": _training_environment(config),
+        **(card_extra or {}),
     }
     card_path = zip_path = None
     if out is not None:
