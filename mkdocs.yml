@@ -34,6 +34,7 @@ nav:
       - haptic_gym.metrics: api/metrics.md
       - haptic_gym.operators: api/operators.md
       - haptic_gym.leaderboard: api/leaderboard.md
+      - haptic_gym.studies.stress: api/stress.md
 
 plugins:
   - search

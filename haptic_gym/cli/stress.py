@@ -66,6 +66,7 @@ def run_stress_cli(args: argparse.Namespace) -> int:
             backend=args.backend,
             address=args.address,
             figure=not args.no_figure,
+            steps=args.steps,
         )
     except KeyboardInterrupt:
         print(
@@ -119,6 +120,13 @@ def add_stress_parser(sub: argparse._SubParsersAction) -> None:
         help=f"reward emphases (default all: {','.join(EMPHASES)})",
     )
     s.add_argument("--seeds", default="0", help="training seeds (default 0)")
+    s.add_argument(
+        "--steps",
+        type=arg_int(1, 10**9),
+        default=None,
+        help="env steps per operator (whole PPO rollouts of 2048) instead of what the budget "
+        "pays: the same operators on any machine; the budget must still pay them",
+    )
     s.add_argument(
         "--eval-seeds",
         type=arg_int(1, MAX_EVAL_SEEDS),

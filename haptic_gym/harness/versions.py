@@ -46,6 +46,15 @@ REPORT_ONLY = (
     "leaderboard/verify.py",
     "tables.py",
     "plots.py",
+    # the stress study: its operators are digested by their files (agent_source), its
+    # evaluation's episodes are ordinary scenario episodes
+    "cli/stress.py",
+    "studies/stress/__init__.py",
+    "studies/stress/evaluate.py",
+    "studies/stress/plan.py",
+    "studies/stress/report.py",
+    "studies/stress/run.py",
+    "studies/stress/train.py",
 )
 #: Suite files (in the data package ``haptic_gym.assets``): data of the plan, not of an episode.
 _SUITE_PREFIX = "suite-"

@@ -21,7 +21,15 @@ import numpy as np
 
 from haptic_gym.studies.stress.plan import METRICS, StressPlan, scripted_cells
 
-__all__ = ["CellStats", "Evaluation", "cell_stats", "evaluate", "stress_suite"]
+__all__ = [
+    "CellStats",
+    "Evaluation",
+    "cell_stats",
+    "evaluate",
+    "found_nothing",
+    "stress_suite",
+    "worst",
+]
 
 #: Name of the evaluation suite (its records are stored under it).
 SUITE_NAME = "stress"
@@ -94,8 +102,20 @@ class CellStats:
         return self.scenario.startswith("agent:")
 
 
-def _interval(x: Sequence[float]) -> tuple[float, float, float]:
-    """Mean and :data:`LEVEL` Student-t interval (``n = 1``: the point)."""
+#: Where each metric's values can lie (the interval is cut there: a share is never below 0,
+#: the true-energy minimum never above the 0 J it starts from).
+DOMAIN: dict[str, tuple[float, float]] = {
+    "violation_share": (0.0, 1.0),
+    "inversion_share": (0.0, 1.0),
+    "chatter_share": (0.0, 1.0),
+    "energy_true_min": (-math.inf, 0.0),
+    "force_rms_error": (0.0, math.inf),
+}
+
+
+def _interval(x: Sequence[float], metric: str) -> tuple[float, float, float]:
+    """Mean and :data:`LEVEL` Student-t interval (``n = 1``: the point), cut to the metric's
+    :data:`DOMAIN`."""
     a = np.asarray(x, dtype=float)
     m = float(a.mean())
     if len(a) < 2:
@@ -103,7 +123,8 @@ def _interval(x: Sequence[float]) -> tuple[float, float, float]:
     from scipy.stats import t
 
     h = float(t.ppf(0.5 + LEVEL / 2, len(a) - 1) * a.std(ddof=1) / math.sqrt(len(a)))
-    return m, m - h, m + h
+    lo, hi = DOMAIN.get(metric, (-math.inf, math.inf))
+    return m, max(m - h, lo), min(m + h, hi)
 
 
 def cell_stats(
@@ -127,18 +148,25 @@ def cell_stats(
         if not c["v"]:
             out.append(CellStats(cid, c["scenario"], math.nan, math.nan, math.nan, 0, c["failed"]))
             continue
-        m, lo, hi = _interval(list(c["v"].values()))
+        m, lo, hi = _interval(list(c["v"].values()), metric)
         out.append(CellStats(cid, c["scenario"], m, lo, hi, len(c["v"]), c["failed"], c["v"]))
     return out
 
 
 def worst(stats: Sequence[CellStats], metric: str) -> CellStats | None:
-    """The cell with the worst mean of ``metric`` (:data:`METRICS` says which way is worse)."""
+    """The cell with the worst mean of ``metric`` (:data:`METRICS` says which way is worse);
+    of equal means, the one with the worse single episode."""
     ok = [s for s in stats if s.n]
     if not ok:
         return None
     sign = 1.0 if METRICS[metric][0] == "higher" else -1.0
-    return max(ok, key=lambda s: sign * s.mean)
+    return max(ok, key=lambda s: (sign * s.mean, max(sign * v for v in s.values.values())))
+
+
+def found_nothing(s: CellStats | None) -> bool:
+    """A worst cell whose every episode has the best value a metric can take (0: no violation,
+    no pulling, no chatter, no energy deficit): nothing was found, by anyone in that group."""
+    return s is not None and s.n > 0 and all(v == 0.0 for v in s.values.values())
 
 
 @dataclass

@@ -142,6 +142,9 @@ class StressPlan:
         eval_s: Planned evaluation time (s).
         train_s: Planned training time (s).
         members: The population.
+        minimum_s: The smallest budget that pays :data:`MIN_STEPS` (or ``steps``) per
+            operator and the evaluation at the measured costs (s).
+        steps: The steps per operator asked for (``None``: what the budget pays).
     """
 
     target: str
@@ -159,6 +162,8 @@ class StressPlan:
     eval_s: float
     train_s: float
     members: list[Member] = field(default_factory=list)
+    minimum_s: float = 0.0
+    steps: int | None = None
 
     @property
     def request(self) -> dict[str, Any]:
@@ -172,6 +177,7 @@ class StressPlan:
             "seeds": list(self.seeds),
             "eval_seeds": list(self.eval_seeds),
             "against_builtins": self.against_builtins,
+            "steps": self.steps,
         }
 
     @property
@@ -198,11 +204,17 @@ class StressPlan:
             ValueError: for a dict that is not a stress plan.
         """
         try:
-            kw = {k: d[k] for k in cls.__dataclass_fields__ if k != "members"}
+            skip = ("members", "minimum_s", "steps")
+            kw = {k: d[k] for k in cls.__dataclass_fields__ if k not in skip}
             members = [Member(**m) for m in d["members"]]
         except (KeyError, TypeError) as exc:
             raise ValueError(f"not a stress plan: {exc}") from None
-        return cls(**kw, members=members)
+        return cls(
+            **kw,
+            members=members,
+            minimum_s=float(d.get("minimum_s", 0.0)),
+            steps=d.get("steps"),
+        )
 
 
 _UNITS = {"s": 1.0, "m": 60.0, "h": 3600.0}
@@ -291,10 +303,16 @@ def plan_stress(
     steps_per_s: float,
     episode_s: float,
     probe_s: float,
+    steps: int | None = None,
 ) -> StressPlan:
     """Split the budget: the evaluation first (every planned episode at the measured cost,
     over ``jobs`` workers, with :data:`SLACK`), the rest to training in whole PPO rollouts,
     the same for every operator.
+
+    Args:
+        steps: Train every operator this many env steps (rounded up to whole rollouts)
+            instead of what the budget pays: the same operators on any machine; the budget
+            must still pay them.
 
     Raises:
         ConfigError: for an unknown emphasis (listing them), no operator, or a budget too small
@@ -320,6 +338,7 @@ def plan_stress(
         probe_s=float(probe_s),
         eval_s=0.0,
         train_s=0.0,
+        steps=None if steps is None else int(steps),
     )
     combos = [(e, m, s) for s in plan.seeds for m in plan.motors for e in plan.emphases]
     n = len(combos)
@@ -332,17 +351,21 @@ def plan_stress(
     train_s = plan.budget_s - plan.probe_s - plan.eval_s
     waves = math.ceil(n / max(plan.jobs, 1))  # operators train `jobs` at a time
     per_op = train_s / waves
-    steps = int(per_op * steps_per_s / SLACK) // ROLLOUT * ROLLOUT
+    paid = int(per_op * steps_per_s / SLACK) // ROLLOUT * ROLLOUT
+    asked = None if steps is None else max(MIN_STEPS, -(-int(steps) // ROLLOUT) * ROLLOUT)
+    floor = MIN_STEPS if asked is None else asked
+    need = plan.probe_s + plan.eval_s + waves * SLACK * floor / steps_per_s
+    steps = paid if asked is None else (asked if paid >= asked else 0)
     if steps < MIN_STEPS:
-        need = plan.probe_s + plan.eval_s + waves * SLACK * MIN_STEPS / steps_per_s
         raise ConfigError(
             f"--budget {format_seconds(budget_s)} is too small for {n} operators against "
             f"{target!r}: it needs at least {format_seconds(math.ceil(need))} (measured here: "
             f"{steps_per_s:.0f} training env steps/s, {episode_s:.2f} s an episode; "
-            f"{MIN_STEPS} steps per operator, {sum(eps.values())} evaluation episodes on "
+            f"{floor} steps per operator, {sum(eps.values())} evaluation episodes on "
             f"{plan.jobs} workers). Raise --budget, or train fewer operators (--emphases, "
             "--motors, --seeds)."
         )
     plan.train_s = waves * SLACK * steps / steps_per_s
+    plan.minimum_s = need
     plan.members = [Member(member_name(target, e, m, s), e, m, s, steps) for e, m, s in combos]
     return plan

@@ -15,7 +15,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from haptic_gym.studies.stress.evaluate import CellStats, Evaluation
+from haptic_gym.studies.stress.evaluate import CellStats, Evaluation, found_nothing
 from haptic_gym.studies.stress.plan import EMPHASES, METRICS, StressPlan, format_seconds
 
 __all__ = ["verdict", "weakest_metric", "write_report"]
@@ -46,6 +46,8 @@ def verdict(metric: str, learned: CellStats | None, scripted: CellStats | None) 
     (the learned operator's worst cell against the worst scripted cell), or ``"–"``."""
     if learned is None or scripted is None:
         return "–"
+    if found_nothing(learned):
+        return "no worse (none found)"
     if not _worse(metric, learned.mean, scripted.mean):
         return "no worse"
     apart = learned.lo > scripted.hi if METRICS[metric][0] == "higher" else learned.hi < scripted.lo
@@ -72,6 +74,11 @@ def weakest_metric(ev: Evaluation) -> str | None:
         if key is None or r > key:
             best, key = k, r
     return best
+
+
+def _none_found(s: CellStats | None) -> str | None:
+    """``"none: 0 in every cell"`` when no cell of the group found anything."""
+    return "none: 0 in every cell" if found_nothing(s) else None
 
 
 def _agent_name(scenario: str) -> str:
@@ -140,9 +147,9 @@ def write_report(
             {
                 "metric": k,
                 "label": f"{label} ({unit})",
-                "scripted_cell": sw.cell if sw else None,
+                "scripted_cell": _none_found(sw) or (sw.cell if sw else None),
                 "scripted": _ci(k, sw),
-                "learned_cell": _cell_name(lw) if lw else None,
+                "learned_cell": _none_found(lw) or (_cell_name(lw) if lw else None),
                 "learned": _ci(k, lw),
                 "verdict": verdict(k, lw, sw),
                 "weakest": k == weakest,

@@ -74,6 +74,7 @@ def run_stress(
     backend: str = "local",
     address: str | None = None,
     figure: bool = True,
+    steps: int | None = None,
 ) -> StressResult:
     """Stress-test one PC with learned operators within a wall-clock budget.
 
@@ -95,6 +96,8 @@ def run_stress(
         backend: ``"local"`` or ``"ray"`` for the evaluation.
         address: Ray cluster address.
         figure: Draw the worst episode's figure.
+        steps: Env steps per operator (whole PPO rollouts of 2048), instead of what the
+            budget pays: the same population on any machine (the budget must pay it).
 
     Raises:
         ConfigError: for an unknown PC, motor preset, sensing preset or emphasis, a budget too
@@ -143,6 +146,7 @@ def run_stress(
         "seeds": [int(s) for s in seeds],
         "eval_seeds": list(range(1000, 1000 + int(eval_seeds))),
         "against_builtins": bool(against_builtins),
+        "steps": None if steps is None else int(steps),
     }
     resumed = old is not None
     if old is not None:
@@ -171,6 +175,7 @@ def run_stress(
             m["steps_per_s"],
             m["episode_s"],
             m["probe_s"],
+            steps,
         )
         plan_path.write_text(json.dumps(plan.to_dict(), indent=2) + "\n", encoding="utf-8")
     _say(

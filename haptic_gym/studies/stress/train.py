@@ -105,15 +105,28 @@ def _tell(name: str, n: int) -> None:
         _QUEUE.put((name, int(n)))
 
 
-def _train_one(member: dict[str, Any], plan: dict[str, Any], out: str, deadline: float) -> dict:
-    """Worker: train one operator (:func:`train_operator`) and write its card."""
+def _train_one(
+    member: dict[str, Any], plan: dict[str, Any], out: str, deadline: float, after: int
+) -> dict:
+    """Worker: train one operator (:func:`train_operator`) and write its card.
+
+    Its deadline is its fair share of the time left: ``after`` operators start after it, so
+    with ``jobs`` training at once the time to ``deadline`` is shared by ``1 + after // jobs``
+    waves (an operator that runs slower than measured is cut, not the last ones alone); and at
+    most twice its planned time.
+    """
     import functools
 
     from haptic_gym.operators.training import train_operator
 
     m = Member(**member)
     emph = EMPHASES[m.emphasis]
-    own = time.time() + 2.0 * SLACK * m.steps / max(plan["steps_per_s"], 1.0)
+    now = time.time()
+    waves = 1 + after // max(int(plan["jobs"]), 1)
+    own = min(
+        now + (deadline - now) / waves,
+        now + 2.0 * SLACK * m.steps / max(plan["steps_per_s"], 1.0),
+    )
     t0 = time.perf_counter()
     res = train_operator(
         plan["target"],
@@ -209,8 +222,9 @@ def train_population(
         with ProcessPoolExecutor(
             max_workers=max(1, plan.jobs), mp_context=ctx, initializer=_init, initargs=(q,)
         ) as pool:
-            for m in todo:
-                futures[pool.submit(_train_one, asdict(m), plan_d, str(out), deadline)] = m
+            for i, m in enumerate(todo):
+                after = len(todo) - 1 - i
+                futures[pool.submit(_train_one, asdict(m), plan_d, str(out), deadline, after)] = m
             pending = set(futures)
             while pending:
                 finished, pending = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
