@@ -43,9 +43,21 @@ def _main(argv: list[str]) -> int:
 
 
 # ----------------------------------------------------------------------------- suite-v2
+#: The agents shipped when suite-v2 was made (suite-v4 added a stress adversary per PC).
+V2_AGENTS = (
+    "adversary-norm-limited",
+    "adversary-prioritized",
+    "anisotropic-explorer",
+    "stressor-prioritized",
+    "stressor-prioritized-active-set",
+    "stressor-prioritized-box-sampled",
+)
+
+
 def test_suite_v2_holds_both_sensings_every_shipped_agent_and_the_converged_physics():
     from haptic_gym.operators.trained import list_agents
 
+    assert set(V2_AGENTS) <= set(list_agents())
     v2 = load_suite("suite-v2")
     assert v2.version == 2 and v2.sensings == ("ideal", "realistic")
     assert {e.seeds for e in v2.entries} == {(0, 1)}
@@ -56,7 +68,7 @@ def test_suite_v2_holds_both_sensings_every_shipped_agent_and_the_converged_phys
     for sn in ("ideal", "realistic"):
         cells = {(e.scenario, e.device) for e in v2.entries if e.sensing == sn}
         assert scripted <= cells
-        assert {f"agent:{a}" for a in list_agents()} <= {sc for sc, _ in cells}
+        assert {f"agent:{a}" for a in V2_AGENTS} <= {sc for sc, _ in cells}
     # the measured budget (docs/leaderboard.md, "Time budget"): 880 episodes for the ten
     # built-in PCs (760 of 2 s, 120 of the paper's 3.8 s protocols), 3 min 14 s on 2 idle
     # cores; adding cells or seeds needs a new measurement
@@ -542,3 +554,27 @@ def test_refined_variant_runs_finer_physics_under_its_own_records(tmp_path):
     with pytest.raises(SystemExit) as exc:
         _main(["leaderboard", "--refine", "0", "--out", str(tmp_path)])
     assert exc.value.code == 2
+
+
+def test_suite_v4_gives_every_pc_its_own_adversary():
+    """suite-v4 is suite-v3 plus one cell per built-in PC but none: the stress adversary
+    trained against it (agents/stress-<pc>, examples/stress_adversaries.py), on seeds it never
+    trained on; every shipped agent is a cell; nothing else of suite-v3 changed."""
+    from haptic_gym.operators.trained import list_agents, shipped_card
+    from haptic_gym.passivity import BUILTIN
+
+    v3, v4 = load_suite("suite-v3"), load_suite("suite-v4")
+    assert v4.version == 4 and v4.sensings == v3.sensings
+    assert dict(v4.physics) == dict(v3.physics) and dict(v4.scoring) == dict(v3.scoring)
+    assert set(v3.entries) < set(v4.entries)
+    new = [e for e in v4.entries if e not in v3.entries]
+    owners = {}
+    for e in new:
+        name = e.scenario.removeprefix("agent:")
+        card = shipped_card(name)
+        owners[card["env"]["controller"]] = name
+        assert e.device == card["env"]["device"] and e.seeds == (1000, 1001, 1002, 1003)
+        assert v4.is_chaotic("prioritized-active-set", e.cell_id)  # never crosschecked
+    assert set(owners) == set(BUILTIN) - {"none"} and len(new) == 2 * len(owners)
+    assert all(owners[pc] == f"stress-{pc}" for pc in owners)
+    assert {f"agent:{a}" for a in list_agents()} <= {e.scenario for e in v4.entries}

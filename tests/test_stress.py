@@ -143,6 +143,11 @@ def test_agents_become_cells_and_a_retrained_card_runs_again(card_file, tmp_path
               field=["none"])  # fmt: skip
     first = run_leaderboard(["tdpa"], **kw)
     assert first.n_run == 2 and first.suite.name == "suite-v3+agents+seeds1+0.2s+cells"
+    from haptic_gym.leaderboard.report import write_reports
+
+    paths = write_reports(first.scores(), tmp_path / "rep", figures=False)
+    said = f"`agent:{card_file}`: trained against `norm-limited` (PPO, reward adversarial"
+    assert said in paths["md"].read_text() and "whom each operator" in paths["html"].read_text()
     digest = agent_source(f"agent:{card_file}")
     stored = ResultsStore(first.results_path).load()
     assert {r["versions"][AGENT_SOURCE] for r in stored} == {digest}

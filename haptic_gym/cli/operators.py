@@ -170,7 +170,9 @@ def _eval(args: argparse.Namespace) -> int:
         for pc in pcs:
             out[pc] = evaluate_operator(op, pc, args.device or "equal", seeds, args.duration)
     if args.write_card:
-        path = write_card_scores(name[len(AGENT_PREFIX) :], out, pcs, seeds, args.duration)
+        path = write_card_scores(
+            name[len(AGENT_PREFIX) :], out, pcs, seeds, args.duration, device=args.device
+        )
         print(f"scores written to {path}")
     if args.json:
         print(json.dumps({"operator": name, "seeds": seeds, "scores": out}, indent=2))
@@ -184,11 +186,14 @@ def _eval(args: argparse.Namespace) -> int:
     return 0
 
 
-def scores_protocol(name: str, controllers: list[str], seeds: list[int], duration: float) -> str:
-    """The sentence a card's ``scores_protocol`` holds: how its ``scores`` were made."""
+def scores_protocol(
+    name: str, controllers: list[str], seeds: list[int], duration: float, device: str = "equal"
+) -> str:
+    """The sentence a card's ``scores_protocol`` holds: how its ``scores`` were made (on the
+    agent scenario's motor preset, ``device``)."""
     return (
         f"haptic_gym.scenarios.run_episode(pc, 'agent:{name}', seed, duration={duration:g}) on "
-        f"the active wall, device 'equal', mean over seeds {', '.join(map(str, seeds))} "
+        f"the active wall, device {device!r}, mean over seeds {', '.join(map(str, seeds))} "
         f"(haptic-gym eval-operator {name} --controllers {','.join(controllers)} --write-card)"
     )
 
@@ -199,6 +204,7 @@ def write_card_scores(
     controllers: list[str],
     seeds: list[int],
     duration: float,
+    device: str | None = None,
 ) -> Path:
     """Replace a shipped agent's card ``scores`` with ``scores`` (the whole matrix row).
 
@@ -213,6 +219,8 @@ def write_card_scores(
         controllers: The controllers, in the order of the scores.
         seeds: Seeds of the episodes.
         duration: Episode length (s).
+        device: The motor preset the scores were made on (``None``: the agent scenario's,
+            its card's ``env.device``).
 
     Returns:
         The card's path.
@@ -230,7 +238,8 @@ def write_card_scores(
     finally:
         env.close()
     card["scores"] = {pc: scores[pc] for pc in controllers}
-    card["scores_protocol"] = scores_protocol(name, controllers, seeds, duration)
+    device = device or str(card.get("env", {}).get("device", "equal"))
+    card["scores_protocol"] = scores_protocol(name, controllers, seeds, duration, device)
     card["scores_environment"] = environment(physics=physics)
     path = shipped_card_path(name)
     path.write_text(json.dumps(card, indent=2) + "\n", encoding="utf-8")

@@ -20,6 +20,7 @@ from typing import Any
 
 from haptic_gym.leaderboard.report_text import (
     COLUMNS,
+    agent_cells,
     cell_labels,
     field_text,
     gate_cell,
@@ -279,6 +280,11 @@ def html_page(
         "<h2>Score per cell</h2>",
         _cells_table(scores),
     ]
+    agents = agent_cells(scores)
+    if agents:
+        items = "".join(f"<li>{_md_inline(x[2:])}</li>" for x in agents)
+        head = "<h2>Agent cells: whom each operator was trained against</h2>"
+        parts += [head, f"<ul>{items}</ul>"]
     probs = problems_markdown(scores, entry_errors)
     if probs:
         items = "".join(f"<li>{_md_inline(x[2:])}</li>" for x in probs.splitlines())

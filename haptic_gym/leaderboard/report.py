@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from haptic_gym.leaderboard.report_text import (
+    agent_cells,
     cell_labels,
     field_text,
     fmt_number,
@@ -122,6 +123,9 @@ def markdown_report(
         "",
         cells_markdown(scores),
     ]
+    agents = agent_cells(scores)
+    if agents:
+        parts += ["", "## Agent cells: whom each operator was trained against", "", *agents]
     probs = problems_markdown(scores, entry_errors)
     if probs:
         parts += ["", "## Broken entries", "", probs]

@@ -275,3 +275,31 @@ def cell_labels(scores: Scores) -> list[str]:
     return [
         e.get("label") or f"{e['scenario']}/{e['device']}" for e in scores.suite.get("entries", [])
     ]
+
+
+def agent_cells(scores: Scores) -> list[str]:
+    """One line per trained operator among the cells: who it was trained against, how (its
+    card's ``env``), so an agent cell's difficulty for each entry can be read; empty without
+    agent cells. A card that cannot be read is named as such."""
+    from haptic_gym.operators.trained import agent_card, shipped_card
+
+    seen: list[str] = []
+    for e in scores.suite.get("entries", []):
+        sc = str(e.get("scenario", "")) if isinstance(e, Mapping) else ""
+        if sc.startswith("agent:") and sc not in seen:
+            seen.append(sc)
+    lines = []
+    for sc in seen:
+        ref = sc[len("agent:") :]
+        try:
+            card = agent_card(ref) if ref.endswith(".json") else shipped_card(ref)
+        except (ValueError, OSError) as exc:
+            lines.append(f"- `{sc}`: card not readable ({exc})")
+            continue
+        env = card.get("env", {})
+        lines.append(
+            f"- `{sc}`: trained against `{env.get('controller', '?')}` "
+            f"({str(card.get('algo', '?')).upper()}, reward {env.get('reward_mode', '?')}, "
+            f"motors {env.get('device', '?')})"
+        )
+    return lines

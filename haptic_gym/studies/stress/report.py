@@ -64,13 +64,14 @@ def _excess(metric: str, learned: CellStats, scripted: CellStats) -> float:
 
 def weakest_metric(ev: Evaluation) -> str | None:
     """The metric on which the learned operators found the most, relative to the scripted
-    cells (largest ratio of the worst means; a metric where a learned case is worse first)."""
+    cells (largest ratio of the worst means; a metric where a learned case is worse first,
+    then one where they found anything at all)."""
     best, key = None, None
     for k in METRICS:
         lw, sw = ev.worst_learned.get(k), ev.worst_scripted.get(k)
         if lw is None or sw is None:
             continue
-        r = (_worse(k, lw.mean, sw.mean), _excess(k, lw, sw))
+        r = (_worse(k, lw.mean, sw.mean), not found_nothing(lw), _excess(k, lw, sw))
         if key is None or r > key:
             best, key = k, r
     return best
