@@ -20,26 +20,17 @@ import subprocess
 import sys
 from pathlib import Path
 
+from haptic_gym.passivity import BUILTIN
+
 #: The PCs that get an adversary (every built-in but ``none``).
-TARGETS = (
-    "tdpa",
-    "tdpa-sample-time",
-    "norm-limited",
-    "reference-direction",
-    "prioritized",
-    "prioritized-box",
-    "prioritized-box-sampled",
-    "prioritized-active-set",
-    "qp",
-)
+TARGETS = tuple(pc for pc in BUILTIN if pc != "none")
 #: One budget and population for every PC.
 STRESS_ARGS = (
     "--budget", "5m", "--motors", "weak-j2", "--emphases", "violations,energy,pulling,chatter",
     "--target-only",
 )  # fmt: skip
 #: The PCs each shipped card is scored against (every built-in).
-SCORED = "none,tdpa,tdpa-sample-time,norm-limited,reference-direction,prioritized," \
-    "prioritized-box,prioritized-box-sampled,prioritized-active-set,qp"  # fmt: skip
+SCORED = ",".join(BUILTIN)
 ZOO = Path(__file__).resolve().parents[1] / "agents"
 
 

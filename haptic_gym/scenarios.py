@@ -171,18 +171,22 @@ def agent_scenarios() -> dict[str, Scenario]:
 
     out = {}
     for name in list_agents():
-        card = shipped_card(name)
-        env = card.get("env", {})
         full = AGENT_PREFIX + name
-        out[full] = Scenario(
-            full,
-            full,
-            float(env.get("episode_seconds", 2.0)),
-            device=str(env.get("device", "equal")),
-            env_kwargs={"operator_rate": float(env.get("operator_rate", 250.0))},
-            description=str(card.get("description", "")),
-        )
+        out[full] = _card_scenario(full, shipped_card(name))
     return out
+
+
+def _card_scenario(name: str, card: dict[str, Any]) -> Scenario:
+    """The scenario of a trained operator: its card's motor preset, length and rate."""
+    env = card.get("env", {})
+    return Scenario(
+        name,
+        name,
+        float(env.get("episode_seconds", 2.0)),
+        device=str(env.get("device", "equal")),
+        env_kwargs={"operator_rate": float(env.get("operator_rate", 250.0))},
+        description=str(card.get("description", "")),
+    )
 
 
 def agent_file(name: object) -> str | None:
@@ -205,16 +209,7 @@ def _file_agent_scenario(name: str, path: str) -> Scenario:
 
     if not Path(path).is_file():
         raise ValueError(f"scenario {name!r}: no agent card file {path!r}")
-    card = agent_card(path)
-    env = card.get("env", {})
-    return Scenario(
-        name,
-        name,
-        float(env.get("episode_seconds", 2.0)),
-        device=str(env.get("device", "equal")),
-        env_kwargs={"operator_rate": float(env.get("operator_rate", 250.0))},
-        description=str(card.get("description", "")),
-    )
+    return _card_scenario(name, agent_card(path))
 
 
 def scenario_names() -> list[str]:
