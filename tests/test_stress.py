@@ -199,6 +199,8 @@ def test_a_small_stress_run_reports_and_resumes(tmp_path, monkeypatch):
     again = run_stress("tdpa", **kw)
     assert again.resumed and again.trained[name]["reused"] and again.evaluation.n_run == 0
     again_md = again.paths["md"].read_text()
+    first = json.loads((tmp_path / "stress.json").read_text())["calls"][0]
+    assert f"first call {sp.format_seconds(first['wall_s'])} ({n_eps} episodes run)" in again_md
     assert [x for x in again_md.splitlines() if x in table] == table
     with pytest.raises(ConfigError, match=r"another request \(differs in budget_s\)"):
         run_stress("tdpa", **{**kw, "budget_s": 1000})

@@ -125,6 +125,7 @@ def write_report(
     out: Path,
     wall_s: float,
     figure: bool = True,
+    calls: Sequence[Mapping[str, Any]] = (),
 ) -> dict[str, Path]:
     """Write ``stress.md``, ``stress.html``, ``stress.json`` and ``fig_worst.png``.
 
@@ -135,6 +136,8 @@ def write_report(
         out: The run's folder.
         wall_s: The run's wall time (s).
         figure: Draw the worst episode's figure (reruns two episodes).
+        calls: Every call of this run so far (``wall_s``, ``episodes_run``), this one last:
+            a resumed run's report gives the first call's time too.
 
     Returns:
         ``{"md", "html", "json", "figure"?}`` paths.
@@ -173,7 +176,13 @@ def write_report(
         f"`{plan.sensing}`; evaluated on seeds {plan.eval_seeds[0]}–{plan.eval_seeds[-1]}, "
         "which no operator trained on, beside the reference suite's scripted cells on the same "
         f"motors. Budget {format_seconds(plan.budget_s)}, run {format_seconds(wall_s)} "
-        f"({ev.n_run} episodes run, {ev.n_reused} reused).",
+        f"({ev.n_run} episodes run, {ev.n_reused} reused)"
+        + (
+            f"; first call {format_seconds(calls[0]['wall_s'])} "
+            f"({calls[0]['episodes_run']} episodes run), {len(calls)} calls in all."
+            if len(calls) > 1
+            else "."
+        ),
         "",
         "Per metric: the worst cell mean against the PC, over its seeds, with the 95 % "
         "t-interval of the mean. **Bold** is the PC's weakest metric (where the learned "

@@ -193,5 +193,10 @@ def run_stress(
         raise RuntimeError(f"no operator could be trained against {target!r}: {errors}")
     ev = evaluate(plan, cards, out, progress, isolation, backend, address)
     wall = time.time() - t0
-    paths = write_report(plan, trained, ev, out, wall, figure=figure)
+    # every call is kept in the plan's file, so a resumed report still gives the first run's
+    # time, not only its own
+    saved = json.loads(plan_path.read_text(encoding="utf-8"))
+    calls = [*saved.get("calls", []), {"wall_s": round(wall, 1), "episodes_run": ev.n_run}]
+    plan_path.write_text(json.dumps({**saved, "calls": calls}, indent=2) + "\n", encoding="utf-8")
+    paths = write_report(plan, trained, ev, out, wall, figure=figure, calls=calls)
     return StressResult(plan, trained, ev, paths, time.time() - t0, resumed)

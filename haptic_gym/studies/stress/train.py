@@ -34,6 +34,8 @@ from haptic_gym.studies.stress.plan import (
 __all__ = ["card_path", "measure", "train_population", "trained_card"]
 
 _QUEUE: Any = None  # the worker's progress queue (set by _init)
+#: What a training worker may spend before its first env step (s), beyond its planned time.
+STARTUP_S = 60.0
 
 
 def card_path(out: Path, name: str) -> Path:
@@ -113,7 +115,8 @@ def _train_one(
     Its deadline is its fair share of the time left: ``after`` operators start after it, so
     with ``jobs`` training at once the time to ``deadline`` is shared by ``1 + after // jobs``
     waves (an operator that runs slower than measured is cut, not the last ones alone); and at
-    most twice its planned time.
+    most twice its planned time plus :data:`STARTUP_S` (a new process imports torch, loads the
+    compiled tick and builds its envs before the first step).
     """
     import functools
 
@@ -125,7 +128,7 @@ def _train_one(
     waves = 1 + after // max(int(plan["jobs"]), 1)
     own = min(
         now + (deadline - now) / waves,
-        now + 2.0 * SLACK * m.steps / max(plan["steps_per_s"], 1.0),
+        now + STARTUP_S + 2.0 * SLACK * m.steps / max(plan["steps_per_s"], 1.0),
     )
     t0 = time.perf_counter()
     res = train_operator(
