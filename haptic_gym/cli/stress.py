@@ -44,10 +44,7 @@ def run_stress_cli(args: argparse.Namespace) -> int:
     from haptic_gym.studies.stress import parse_budget, run_stress
 
     budget = parse_budget(args.budget)
-    iso = IsolationSettings(
-        mode="in-process" if args.trusted_plugins else "process",
-        log_dir=str(args.out) + "/plugin-logs",
-    )
+    iso = IsolationSettings(mode="in-process" if args.trusted_plugins else "process")
     try:
         res = run_stress(
             args.pc,

@@ -227,10 +227,12 @@ def agent_source(scenario: str) -> str | None:
         >>> agent_source("approach-hold") is None
         True
     """
-    prefix = "agent:"
-    if not (scenario.startswith(prefix) and scenario.endswith(".json")):
+    from haptic_gym.scenarios import agent_file
+
+    path = agent_file(scenario)
+    if path is None:
         return None
-    card = Path(scenario[len(prefix) :])
+    card = Path(path)
     h = hashlib.sha256()
     try:
         h.update(hashlib.sha256(card.read_bytes()).digest())

@@ -282,6 +282,7 @@ def agent_cells(scores: Scores) -> list[str]:
     card's ``env``), so an agent cell's difficulty for each entry can be read; empty without
     agent cells. A card that cannot be read is named as such."""
     from haptic_gym.operators.trained import agent_card, shipped_card
+    from haptic_gym.scenarios import agent_file
 
     seen: list[str] = []
     for e in scores.suite.get("entries", []):
@@ -290,9 +291,9 @@ def agent_cells(scores: Scores) -> list[str]:
             seen.append(sc)
     lines = []
     for sc in seen:
-        ref = sc[len("agent:") :]
+        path = agent_file(sc)
         try:
-            card = agent_card(ref) if ref.endswith(".json") else shipped_card(ref)
+            card = agent_card(path) if path else shipped_card(sc[len("agent:") :])
         except (ValueError, OSError) as exc:
             lines.append(f"- `{sc}`: card not readable ({exc})")
             continue

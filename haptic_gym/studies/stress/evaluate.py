@@ -180,7 +180,6 @@ class Evaluation:
         worst_learned: ``{metric: the worst learned operator's cell}``.
         builtins: ``{operator cell: {pc: CellStats of its emphasis metric}}`` of the second
             pass (empty without it).
-        failures: ``{cell: failed episodes}`` of the target.
         n_run: Episodes run now.
         n_reused: Episodes taken from the results file.
         results: The results file.

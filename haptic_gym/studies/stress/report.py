@@ -11,6 +11,7 @@ from __future__ import annotations
 import html
 import json
 import math
+import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -284,8 +285,6 @@ def _html(plan: StressPlan, md: str) -> str:
         return [c.strip() for c in line.strip().strip("|").split("|")]
 
     def inline(s: str) -> str:
-        import re
-
         s = html.escape(s)
         s = re.sub(r"\*\*(.+?)\*\*", r"<b>\1</b>", s)
         return re.sub(r"`(.+?)`", r"<code>\1</code>", s)
@@ -338,8 +337,3 @@ def _html(plan: StressPlan, md: str) -> str:
         + "\n".join(body)
         + "</body></html>\n"
     )
-
-
-def summary_lines(paths: Mapping[str, Path], ev: Evaluation) -> Sequence[str]:
-    """What the CLI prints after the table."""
-    return [f"reports in {paths['md'].parent}/ ({', '.join(p.name for p in paths.values())})"]

@@ -9,6 +9,7 @@ again resumes where it stopped.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import time
@@ -18,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from haptic_gym.studies.stress.evaluate import Evaluation, evaluate
-from haptic_gym.studies.stress.plan import StressPlan, format_seconds, plan_stress
+from haptic_gym.studies.stress.plan import EVAL_SEED0, StressPlan, format_seconds, plan_stress
 from haptic_gym.studies.stress.report import write_report
 from haptic_gym.studies.stress.train import measure, train_population
 from haptic_gym.validation import ConfigError
@@ -92,7 +93,8 @@ def run_stress(
         against_builtins: Replay each metric's worst operator against every built-in PC.
         progress: Progress bars and messages on stderr.
         fresh: Plan and train again even if ``out`` holds a run (its results file is kept).
-        isolation: How a plug-in target is scored (see :func:`~.evaluate.evaluate`).
+        isolation: How a plug-in target is scored (see :func:`~.evaluate.evaluate`); its
+            ``log_dir`` defaults to ``<out>/plugin-logs``.
         backend: ``"local"`` or ``"ray"`` for the evaluation.
         address: Ray cluster address.
         figure: Draw the worst episode's figure.
@@ -129,7 +131,9 @@ def run_stress(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     if isolation is None:
-        isolation = IsolationSettings(log_dir=str(out / "plugin-logs"))
+        isolation = IsolationSettings()
+    if isolation.log_dir is None:  # a plug-in's output goes beside the run's reports
+        isolation = dataclasses.replace(isolation, log_dir=str(out / "plugin-logs"))
     plan_path = out / PLAN_FILE
     old = None
     if plan_path.is_file() and not fresh:
@@ -144,7 +148,7 @@ def run_stress(
         "sensing": sensing,
         "emphases": emphases,
         "seeds": [int(s) for s in seeds],
-        "eval_seeds": list(range(1000, 1000 + int(eval_seeds))),
+        "eval_seeds": list(range(EVAL_SEED0, EVAL_SEED0 + int(eval_seeds))),
         "against_builtins": bool(against_builtins),
         "steps": None if steps is None else int(steps),
     }
