@@ -142,10 +142,10 @@ def _timed_rows(seconds: float, controller: str, active: bool, repeats: int) -> 
     taus = np.array(rec.trace["tau_applied"][:n])
     replay = mujoco.MjData(rm)
     ctrl = replay.ctrl
-    loops = {
-        "python tick": _held_contact_loop(controller, "python", active),
-        "compiled tick": _held_contact_loop(controller, "compiled", active),
-    }
+    loops = {"python tick": _held_contact_loop(controller, "python", active)}
+    compiled = _held_contact_loop(controller, "auto", active)
+    if compiled.tick_kind == "compiled":  # a Python-only plug-in has no compiled row
+        loops["compiled tick"] = compiled
     env = gym.make("HapticWall-v0", controller=controller, active_wall=active)
     env.reset(seed=0)
     # a fixed, pre-drawn action sequence: no action_space.sample() in the timed loop
@@ -200,7 +200,8 @@ def bench_env(
     torques a traced run of the loop applied from the same start (the loop's own motion, which
     costs MuJoCo more than the held scene); :class:`HapticLoop` with the
     compiled and with the Python
-    tick (held contact on the wall, ``controller``: the env's default PC when ``None``);
+    tick (held contact on the wall, ``controller``: the env's default PC when ``None``; a
+    plug-in without a ``compiled_kernel`` has no compiled row);
     ``gym.make("HapticWall-v0")`` stepped with
     a fixed, pre-drawn action sequence (observation, reward, info included). ``seconds`` of
     simulated time per path, split into ``repeats`` interleaved rounds after a warm-up round;
@@ -231,6 +232,9 @@ def bench_env(
         "|---|---:|---:|---:|---:|",
     ]
     for key in ("bare", "replay", "compiled tick", "python tick", "env"):
+        if key not in r:
+            lines.append(f"| compiled tick + {controller} | n/a: no compiled form | | | |")
+            continue
         rate = r[key]
         lines.append(
             f"| {names[key]} | {rate:,.0f} | {rate / LOOP_RATE:.1f} | {rate / bare:.0%} "

@@ -424,7 +424,8 @@ class HapticLoop:
         if self.tick_mode == "compiled":
             raise ValueError(
                 f"the PC {getattr(self.pc, 'name', type(self.pc).__name__)!r} has no compiled "
-                "kernel (a plug-in or a subclass); use tick='auto' or 'python'"
+                "kernel (a plug-in without a compiled_kernel, a subclass, or a PC reading the "
+                "geometry); use tick='auto' or 'python'"
             )
         return "python"
 
@@ -436,7 +437,7 @@ class HapticLoop:
         pc = self.pc
         cached = self._kspec
         if cached is None or cached[0] is not pc:
-            self._kspec = (pc, kernels.kernel_spec(pc))
+            self._kspec = (pc, kernels.kernel_spec(pc) or kernels.plugin_spec(pc))
         elif cached[1] is not None:
             kernels.read_state(pc, cached[1][2])
         return self._kspec[1]

@@ -47,6 +47,7 @@ __all__ = [
     "actuate",
     "begin_run",
     "finish_run",
+    "plugin_ticks",
     "refresh_stale_cache",
     "run_ticks",
     "sense",
@@ -656,6 +657,28 @@ def run_ticks(
     acc[L.A_DIVERGED] = code
     if acc[L.A_DONE] > 0.0 and code == 0:
         finish_run(cfg, st, tk, acc)
+
+
+#: The compiled ticks of plug-in decisions made so far in this process (by the function's id).
+_PLUGIN_TICKS: dict[int, tuple[object, object]] = {}
+
+
+def plugin_ticks(fn, owner: str = ""):
+    """:func:`run_ticks` compiled again with a plug-in's ``compiled_kernel`` as the PC's decision
+    (:func:`haptic_gym.passivity.kernels.plugin_step`): the same source and arguments, not cached
+    on disk (compiled once per process, about 10 s). ``pc_id`` is ignored; a command that is not
+    finite raises :class:`~haptic_gym.passivity.kernels.BadCommand` out of the call.
+
+    Args:
+        fn: The plug-in's function (:func:`~haptic_gym.passivity.kernels.compiled_kernel_of`).
+        owner: The PC's name, for error messages.
+    """
+    hit = _PLUGIN_TICKS.get(id(fn))
+    if hit is not None and hit[0] is fn:
+        return hit[1]
+    ticks = _pck.rebind(run_ticks, _pc_step=_pck.plugin_step(fn, owner))
+    _PLUGIN_TICKS[id(fn)] = (fn, ticks)
+    return ticks
 
 
 #: The files whose code the stages compile in besides this one.

@@ -148,10 +148,14 @@ def damper_inertia(loop: Any) -> np.ndarray:
     return port_inertia(loop) * damper_scale(loop)
 
 
+def _name(pc: Any) -> str:
+    return getattr(pc, "name", "") or type(pc).__name__
+
+
 def _bad_command(pc: Any, res: Any) -> str:
     """The divergence reason for a PC whose ``step`` returned no usable command: its name and
     the offending value (the episode ends as a failure blamed on the PC, never clipped)."""
-    name = getattr(pc, "name", "") or type(pc).__name__
+    name = _name(pc)
     f = getattr(res, "f_cmd", res)
     try:
         shown = np.asarray(f, dtype=float).tolist()
@@ -165,7 +169,7 @@ def _bad_command(pc: Any, res: Any) -> str:
 
 def _pc_raised(pc: Any, exc: BaseException) -> str:
     """The divergence reason for a PC whose ``step`` raised: its name and the exception."""
-    name = getattr(pc, "name", "") or type(pc).__name__
+    name = _name(pc)
     msg = " ".join(str(exc).split())
     return f"the PC {name!r} raised {type(exc).__name__}: {msg[:300]}"
 
@@ -215,12 +219,26 @@ def run_compiled(
     pc_id, pc_params, pc_state = spec
     dev = loop.device
     acc = loop.acc
-    stages.run_ticks(
+    args = (
         n, loop.mj_step, loop.m_addr, loop.d_addr, dev.data.qpos, dev.data.ctrl,
         dev.model.qpos_spring, loop.idx, loop.cfg, loop.st, loop.tk, loop.io, loop.hist,
         loop.lsq_c, loop.pend, loop.trace_buffer.buf_or_empty, acc, pc_id, pc_params,
         pc_state, loop.out,
     )  # fmt: skip
+    if pc_id >= 0:
+        stages.run_ticks(*args)
+    else:  # a plug-in's compiled decision: the same ticks compiled again around it
+        ticks = stages.plugin_ticks(kernels.compiled_kernel_of(pc), _name(pc))
+        try:
+            ticks(*args)
+        except Exception as exc:  # raised inside the plug-in's function: blamed on it
+            kernels.write_back(pc, pc_state)
+            if isinstance(exc, kernels.BadCommand):
+                return _stats(acc, loop.ts), (
+                    f"the PC {_name(pc)!r} returned an unusable command from its "
+                    "compiled_kernel (expected 3 finite numbers)"
+                )
+            return _stats(acc, loop.ts), _pc_raised(pc, exc)
     geo = loop.cfg_geo
     if acc[L.A_INERTIA]:
         _new_inertia(loop, pc)

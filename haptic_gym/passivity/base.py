@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import ClassVar
 
 import numpy as np
@@ -121,8 +122,9 @@ class PassivityController:
     :mod:`haptic_gym.passivity.kernels` (numba-compiled when numba is installed, plain Python
     otherwise) that its class names in ``kernel``; ``step`` and ``dissipate`` on three axes run
     it. ``_kn`` (any number of axes, numpy) is the reference it is tested against. A plug-in
-    implements ``_kn``, and optionally ``_k3`` (three axes, plain floats); both are only called
-    with ``energy < 0``.
+    implements ``_kn``, and optionally ``_k3`` (three axes, plain floats, its ``step``'s fast
+    path) and ``compiled_kernel`` (a plain function numba compiles into the compiled tick); all
+    are only called with ``energy < 0``.
 
     Args:
         ts: Sample time of the loop (s).
@@ -139,6 +141,15 @@ class PassivityController:
     #: (declared by the class itself: a subclass, which may override the arithmetic, does not
     #: inherit it).
     kernel: ClassVar[str | None] = None
+    #: A plug-in's decision as a plain function of floats, ``(ts, f0, f1, f2, v0, v1, v2, e,
+    #: m0, m1, m2) -> (c0, c1, c2, dissipated, alpha, alpha_o)``: the built-ins' own form
+    #: (seconds, N or N·m, m/s or rad/s, J; called only with ``e < 0``). haptic_gym compiles it
+    #: with numba and runs it inside the compiled tick
+    #: (:func:`haptic_gym.passivity.kernels.plugin_step`); ``_kn`` stays the reference and
+    #: ``step``'s form. Declared by the class itself, as ``kernel``; ignored when the PC
+    #: ``uses_geometry``. Behind the leaderboard's process boundary the plug-in runs in its own
+    #: process and this is not used (compiled code in the scorer's process is trusted code).
+    compiled_kernel: ClassVar[Callable[..., tuple] | None] = None
 
     def __init__(self, ts: float = 2e-4, observer: str = "displacement") -> None:
         if isinstance(ts, (bool, np.bool_)):  # True would pass as 1.0 s

@@ -124,6 +124,8 @@ PC_IDS: dict[str, int] = {
     "qp": 8,
     "prioritized-active-set": 9,
 }
+#: Kernel id of a plug-in's compiled decision (:func:`plugin_step`, :func:`plugin_spec`).
+PLUGIN_ID = -1
 #: Kernel ids that read the geometry slots of ``params`` (the others ignore them).
 GEOMETRY_IDS = (PC_IDS["qp"], PC_IDS["prioritized-active-set"])
 
@@ -1158,6 +1160,139 @@ def kernel_spec(pc: object, dx_from_v: bool = False) -> tuple[int, np.ndarray, n
     state = np.zeros(STATE_SIZE)
     read_state(pc, state)
     return pc_id, params, state
+
+
+def compiled_kernel_of(pc: object) -> Callable[..., Any] | None:
+    """The plain function a plug-in's class declares as ``compiled_kernel`` (on the class itself,
+    as ``kernel``: a subclass does not inherit it), or ``None``."""
+    fn = type(pc).__dict__.get("compiled_kernel")
+    if isinstance(fn, staticmethod):
+        fn = fn.__func__
+    return fn
+
+
+#: The compiled steps made so far in this process, by the plug-in function's id (the
+#: function is kept alive here, so the id stays its own).
+_DECISIONS: dict[int, tuple[Any, Any]] = {}
+
+
+def plugin_step(fn: Callable[..., Any], owner: str = "") -> Any:
+    """:func:`pc_step` with a plug-in's ``compiled_kernel`` as its decision, for the compiled tick.
+
+    ``fn(ts, f0, f1, f2, v0, v1, v2, e, m0, m1, m2) -> (c0, c1, c2, dissipated, alpha,
+    alpha_o)`` is the built-ins' own form (e.g. ``_reference_direction``): sample time (s), the
+    reference (N or N·m), the velocity (m/s or rad/s), the energy to remove ``e < 0`` (J) and the
+    per-axis limits (N or N·m), called only when ``e < 0``. numba compiles it in nopython mode
+    (a plain function or an ``@numba.njit`` one); it is compiled and tried once on a sample tick
+    here, so that a function numba cannot type, or one that does not return six numbers, is
+    refused before a run.
+
+    Args:
+        fn: The plug-in's function.
+        owner: The PC's name, for the error message.
+
+    Returns:
+        :func:`pc_step`'s source compiled with the plug-in's decision in place of the built-ins'
+        table :func:`_k3` (same arguments; ``pc_id`` is ignored), cached per process. A command
+        that is not finite raises :class:`BadCommand` inside it.
+
+    Raises:
+        ValueError: when numba is missing, cannot compile ``fn``, or ``fn`` does not return six
+            numbers.
+    """
+    hit = _DECISIONS.get(id(fn))
+    if hit is not None and hit[0] is fn:
+        return hit[1]
+    who = f"the compiled_kernel of {owner!r}" if owner else "a compiled_kernel"
+    if numba is None:
+        raise ValueError(f"{who} needs numba, which is not installed")
+    jfn = fn if isinstance(fn, numba.core.registry.CPUDispatcher) else numba.njit(fn)
+    try:
+        r = jfn(2e-4, 1.0, 0.5, -0.25, 0.1, -0.2, 0.3, -1e-6, 2.0, 2.0, 2.0)
+    except Exception as exc:  # a numba typing error, or the function raised
+        msg = " ".join(str(exc).split())[:400]
+        raise ValueError(
+            f"{who} does not run compiled ({type(exc).__name__}: {msg}); it must be a function "
+            "of 11 floats (ts, f0, f1, f2, v0, v1, v2, e, m0, m1, m2) that numba compiles in "
+            "nopython mode, or leave it out to run through the Python-driven tick"
+        ) from None
+    if not (isinstance(r, tuple) and len(r) == 6):
+        raise ValueError(
+            f"{who} returned {r!r}; expected a tuple of 6 numbers "
+            "(c0, c1, c2, dissipated, alpha, alpha_o)"
+        )
+
+    def decision(pc_id, ts, cap, geo, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
+        c = jfn(ts, f0, f1, f2, v0, v1, v2, e, m0, m1, m2)
+        c0, c1, c2 = float(c[0]), float(c[1]), float(c[2])
+        x = c0 + c1 + c2
+        if x - x != 0.0:
+            raise BadCommand("returned a command that is not three finite numbers")
+        return c0, c1, c2, float(c[3]), float(c[4]), float(c[5])
+
+    k3 = numba.njit(decision)
+    # the built-ins' own step, compiled again with the plug-in's decision in place of _k3
+    step = rebind(pc_step, _step_core=rebind(_step_core, _k3=k3))
+    _DECISIONS[id(fn)] = (fn, step)
+    return step
+
+
+class BadCommand(ValueError):
+    """Raised inside the compiled tick when a plug-in's compiled decision returns a command that
+    is not finite (the episode ends as a divergence blamed on the PC)."""
+
+
+def rebind(dispatcher: Any, **names: Any) -> Any:
+    """The same source as ``dispatcher`` compiled again with some of its global names bound to
+    other objects (compiled functions), not cached on disk: how a plug-in's decision replaces
+    the built-ins' table in :func:`pc_step` and the compiled tick, with no copy of either.
+
+    Args:
+        dispatcher: A numba dispatcher of this package (``cache=True``).
+        **names: Global names of its source and what they stand for in the new compilation.
+
+    Returns:
+        A new numba dispatcher.
+    """
+    import types
+
+    py = dispatcher.py_func
+    missing = sorted(set(names) - set(py.__code__.co_names))
+    if missing:
+        raise ValueError(f"{py.__qualname__} does not use the global names {missing}")
+    fn = types.FunctionType(
+        py.__code__, {**py.__globals__, **names}, py.__name__, py.__defaults__, py.__closure__
+    )
+    fn.__qualname__ = py.__qualname__
+    return numba.njit(cache=False)(fn)
+
+
+def plugin_spec(pc: object, dx_from_v: bool = False) -> tuple[int, np.ndarray, np.ndarray] | None:
+    """:func:`kernel_spec` for a plug-in whose class declares a ``compiled_kernel``.
+
+    Returns:
+        ``(PLUGIN_ID, params, state)`` laid out as a built-in's (no damping cap, the PC's
+        drain; the decision compiled, :func:`plugin_step`), or ``None`` when the class declares
+        no ``compiled_kernel``, numba is missing,
+        the PC reads the geometry (the compiled decision takes none), or its observer was
+        replaced: such a PC runs through the Python-driven tick.
+
+    Raises:
+        ValueError: from :func:`plugin_step`, when the function does not compile or run.
+    """
+    fn = compiled_kernel_of(pc)
+    if numba is None or fn is None or getattr(pc, "uses_geometry", False):
+        return None
+    plugin_step(fn, getattr(pc, "name", "") or type(pc).__name__)  # refused here, not mid-run
+    obs = pc.observer  # type: ignore[attr-defined]
+    if getattr(obs, "_store", None) is not pc._kstate or obs.ts != pc.ts:  # type: ignore[attr-defined]
+        return None
+    params = np.zeros(PARAMS_SIZE)
+    params[:4] = (pc.ts, 1.0 if obs.power else 0.0, math.inf, 1.0 if dx_from_v else 0.0)  # type: ignore[attr-defined]
+    params[P_DRAIN] = pc._drain  # type: ignore[attr-defined]
+    state = np.zeros(STATE_SIZE)
+    read_state(pc, state)
+    return PLUGIN_ID, params, state
 
 
 def read_state(pc: Any, state: np.ndarray) -> None:
