@@ -93,6 +93,37 @@ def _bench(args: argparse.Namespace) -> int:
         from haptic_gym.harness.bench import bench_boundary
 
         print(bench_boundary(n_ticks=args.ticks, seconds=args.seconds, seed=args.seed))
+    elif args.what == "training":
+        return _bench_training(args)
+    return 0
+
+
+#: ``bench training``'s default controllers: a built-in, a Python plug-in and a compiled one,
+#: all TDPA's arithmetic, so that only the path differs.
+TRAINING_BENCH = (
+    "tdpa",
+    "haptic_gym.harness.bench:PythonTDPA",
+    "haptic_gym.harness.bench:CompiledTDPA",
+)
+
+
+def _bench_training(args: argparse.Namespace) -> int:
+    """``haptic-gym bench training``: PPO training env steps/s against each controller."""
+    from haptic_gym.cli.operators import _check_controllers
+    from haptic_gym.operators.training import benchmark_targets, format_targets
+    from haptic_gym.validation import require_extra
+
+    require_extra("rl", "bench training")
+
+    names = args.controllers.split(",") if args.controllers else list(TRAINING_BENCH)
+    _check_controllers(names)
+    rows = benchmark_targets(names)
+    print(
+        "Training benchmark: PPO, 4 envs in a DummyVecEnv, 1 torch thread, weak-j2 motors; "
+        "3 interleaved rounds of 2048 steps after a warm-up round (median), wall clock"
+    )
+    print()
+    print(format_targets(rows))
     return 0
 
 
@@ -280,8 +311,18 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="speed benchmarks (ratios against a same-run baseline)")
     b.add_argument(
         "what",
-        choices=["controllers", "env", "leaderboard", "convergence", "analytic", "boundary"],
-        help="boundary: the plug-in process boundary's cost per tick and per episode",
+        choices=[
+            "controllers",
+            "env",
+            "leaderboard",
+            "convergence",
+            "analytic",
+            "boundary",
+            "training",
+        ],
+        help="boundary: the plug-in process boundary's cost per tick and per episode; "
+        "training: PPO env steps/s against each of --controllers (default: tdpa, a Python "
+        "plug-in and a compiled plug-in)",
     )
     b.add_argument(
         "--ticks",
@@ -303,7 +344,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     c = b.add_argument_group("convergence")
     c.add_argument("--suite", default="suite-v0", help="suite whose cells are studied")
-    c.add_argument("--controllers", default=None, help="comma-separated (default: all built-in)")
+    c.add_argument(
+        "--controllers",
+        default=None,
+        help="comma-separated (default: all built-in; training: see above)",
+    )
     c.add_argument(
         "--sensing", default="ideal", choices=["ideal", "realistic"], help="sensing preset"
     )

@@ -9,12 +9,13 @@ of ``repeats``; on a loaded machine they also count other processes' turns on th
 
 from __future__ import annotations
 
+import math
 import os
 import time
 
 import numpy as np
 
-from haptic_gym.passivity import TDPA
+from haptic_gym.passivity import TDPA, kernels
 from haptic_gym.passivity.isolation import IsolatedController, IsolationSettings, close_all
 
 #: The plug-in the benchmark times, by path.
@@ -27,6 +28,21 @@ class PythonTDPA(TDPA):
 
     name = "python-tdpa"
     summary = "TDPA through the plug-in (Python) path, for the boundary benchmark"
+
+
+def tdpa_decision(ts, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
+    """TDPA's decision in the plug-in ``compiled_kernel`` form (the built-in kernel's own
+    arithmetic), for the training benchmark's compiled plug-in."""
+    return kernels._tdpa(ts, math.inf, False, f0, f1, f2, v0, v1, v2, e, m0, m1, m2)
+
+
+class CompiledTDPA(TDPA):
+    """TDPA as a compiled plug-in: a subclass (so no built-in kernel) that declares its
+    decision as ``compiled_kernel``, so its ticks run in the compiled tick."""
+
+    name = "compiled-tdpa"
+    summary = "TDPA as a compiled plug-in (compiled_kernel), for the training benchmark"
+    compiled_kernel = staticmethod(tdpa_decision)
 
 
 def _pipe_round_trip_s(n: int) -> float:

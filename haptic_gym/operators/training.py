@@ -47,6 +47,7 @@ __all__ = [
     "MODES",
     "ScaledObservation",
     "TrainResult",
+    "benchmark_targets",
     "benchmark_training",
     "default_agent_name",
     "evaluate_operator",
@@ -704,5 +705,88 @@ def format_benchmark(rows: Sequence[dict[str, Any]]) -> str:
         lines.append(
             f"| {r['label']} | {r['threads']} | {r['steps']} | {r['steps_per_s']:.0f} | "
             f"{r['ratio']:.2f}x |"
+        )
+    return "\n".join(lines)
+
+
+def benchmark_targets(
+    controllers: Sequence[str], timesteps: int = 2048, rounds: int = 3, device: str = "weak-j2"
+) -> list[dict[str, Any]]:
+    """Training env steps/s against each controller, in one run (the first is the baseline).
+
+    The setup ``train-operator`` and ``haptic-gym stress`` train with (PPO, four envs in a
+    ``DummyVecEnv``, one torch thread), against each controller in turn: a warm-up rollout
+    (the compiled tick loads or compiles there, a plug-in's ``compiled_kernel`` included), then
+    ``rounds`` interleaved rounds of ``timesteps`` steps each, so that the controllers share the
+    machine's load; each rate is the median over the rounds. Also the envs alone: the same
+    four envs stepped with fixed random actions, no policy (what the PC's path costs).
+
+    Args:
+        controllers: PC names or import paths; the first is the baseline.
+        timesteps: Env steps per round (a PPO rollout of 4 × 512 by default).
+        rounds: Timed rounds after the warm-up.
+        device: Motor preset of the training envs.
+
+    Returns:
+        One row per controller: ``controller``, ``tick`` (``compiled`` or ``python``),
+        ``steps_per_s`` (training), ``env_steps_per_s`` (envs alone) and their ``ratio`` and
+        ``env_ratio`` to the first row.
+    """
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        setups = []
+        for c in controllers:
+            venv = make_vec(env_config(c, "adversarial", device=device), 4, "dummy")
+            model = make_model("ppo", venv, 0)
+            model.learn(total_timesteps=timesteps)  # warm-up
+            tick = venv.envs[0].unwrapped.loop.tick_kind
+            setups.append((c, venv, model, tick))
+        rng = np.random.default_rng(0)
+        actions = rng.uniform(-1, 1, (timesteps // 4, 4, *venv.action_space.shape))
+        train = {c: [] for c in controllers}
+        envs = {c: [] for c in controllers}
+        for _ in range(rounds):
+            for c, venv, model, _tick in setups:
+                t0 = time.perf_counter()
+                model.learn(total_timesteps=timesteps, reset_num_timesteps=False)
+                train[c].append(timesteps / (time.perf_counter() - t0))
+                venv.reset()
+                t0 = time.perf_counter()
+                for a in actions:
+                    venv.step(a.astype(np.float32))
+                envs[c].append(timesteps / (time.perf_counter() - t0))
+        for _c, venv, _m, _t in setups:
+            venv.close()
+    finally:
+        torch.set_num_threads(threads)
+    rows = [
+        {
+            "controller": c,
+            "tick": tick,
+            "steps_per_s": float(np.median(train[c])),
+            "env_steps_per_s": float(np.median(envs[c])),
+        }
+        for c, _v, _m, tick in setups
+    ]
+    for r in rows:
+        r["ratio"] = r["steps_per_s"] / rows[0]["steps_per_s"]
+        r["env_ratio"] = r["env_steps_per_s"] / rows[0]["env_steps_per_s"]
+    return rows
+
+
+def format_targets(rows: Sequence[dict[str, Any]]) -> str:
+    """A Markdown table of :func:`benchmark_targets` rows."""
+    base = rows[0]["controller"]
+    lines = [
+        f"| controller | tick | training steps/s | vs {base} | envs alone, steps/s | vs {base} |",
+        "|---|---|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['controller']} | {r['tick']} | {r['steps_per_s']:.0f} | {r['ratio']:.2f}x | "
+            f"{r['env_steps_per_s']:.0f} | {r['env_ratio']:.2f}x |"
         )
     return "\n".join(lines)
