@@ -21,6 +21,7 @@ nav:
   - Learned operators: agents.md
   - Z-width: zwidth.md
   - Hardening: hardening.md
+  - Teleoperation: teleop.md
   - Architecture: architecture.md
   # The API pages: one per public package, each a few `::: module` lines. A module that moves
   # changes its page's lines only; the run harness and the studies (leaderboard/pool.py,

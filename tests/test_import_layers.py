@@ -52,7 +52,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     # leaf utilities: import nothing of the package
     ("utilities", ("haptic_gym.validation", "haptic_gym.plots", "haptic_gym.provenance")),
     ("passivity", ("haptic_gym.passivity",)),
-    # the wall and the hand: plain models, import nothing of the package
+    # the wall, the hand and the teleoperation channel: plain models, import nothing of the package
     ("world", ("haptic_gym.world",)),
     # the Delta and the slider: kinematics, actuators, options, MuJoCo models (the hand's type
     # only under TYPE_CHECKING)

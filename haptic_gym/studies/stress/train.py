@@ -78,6 +78,7 @@ def measure(target: str, motors: str, sensing: str, isolation: Mapping[str, Any]
             from haptic_gym.validation import ConfigError
 
             raise ConfigError(f"{target!r} cannot run an episode: {rec['error']}")
+    _warm_training_env(target, motors, sensing)
     res = train_operator(
         target,
         timesteps=ROLLOUT,
@@ -95,6 +96,23 @@ def measure(target: str, motors: str, sensing: str, isolation: Mapping[str, Any]
         "episode_s": float(rec["wall_time_s"]),
         "probe_s": time.perf_counter() - t0,
     }
+
+
+def _warm_training_env(target: str, motors: str, sensing: str) -> None:
+    """One step of a training env against ``target`` in this process, before the timed rollout:
+    the scored episodes above ran a plug-in behind the process boundary, so its in-process
+    compiled tick (a ``compiled_kernel``'s, compiled once per process, about 8 s) would
+    otherwise be compiled inside the timing and the plan sized on a fraction of the real rate."""
+    import numpy as np
+
+    from haptic_gym.operators.training import env_config, make_vec
+
+    venv = make_vec(env_config(target, "adversarial", device=motors, sensing=sensing), 1)
+    try:
+        venv.reset()
+        venv.step(np.zeros((1, *venv.action_space.shape), dtype=np.float32))
+    finally:
+        venv.close()
 
 
 def _init(q: Any) -> None:
