@@ -138,6 +138,14 @@ def _nan_when_pressed(ts, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
     return math.nan, f1, f2, 0.0, 0.0, 0.0
 
 
+def _nan_dissipated(ts, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
+    return f0, f1, f2, math.nan, 0.0, 0.0  # a usable command, but the observer would book NaN
+
+
+def _nested(ts, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
+    return (f0, f1, f2), f1, f2, 0.0, 0.0, 0.0
+
+
 def _raises(ts, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
     if e < -1e-5:
         raise ZeroDivisionError("my kernel divided by zero")
@@ -151,7 +159,11 @@ def _plugin(fn, **extra):
 
 @pytest.mark.parametrize(
     ("fn", "match"),
-    [(_untypable, "does not run compiled"), (_five, "expected a tuple of 6 numbers")],
+    [
+        (_untypable, "does not run compiled"),
+        (_five, "expected a tuple of 6 numbers"),
+        (_nested, "expected a tuple of 6 numbers"),
+    ],
 )
 def test_a_kernel_that_does_not_compile_or_fit_is_refused_before_a_run(fn, match) -> None:
     with pytest.raises(ValueError, match=f"the compiled_kernel of 'my-compiled' .*{match}"):
@@ -161,7 +173,8 @@ def test_a_kernel_that_does_not_compile_or_fit_is_refused_before_a_run(fn, match
 @pytest.mark.parametrize(
     ("fn", "reason"),
     [
-        (_nan_when_pressed, "returned an unusable command from its compiled_kernel"),
+        (_nan_when_pressed, "returned an unusable result from its compiled_kernel"),
+        (_nan_dissipated, "returned an unusable result from its compiled_kernel"),
         (_raises, "raised ZeroDivisionError: my kernel divided by zero"),
     ],
 )
@@ -182,3 +195,74 @@ def test_subclasses_and_geometry_readers_keep_the_driven_tick() -> None:
     geo = _plugin(clipped_tdpa, uses_geometry=True)  # the compiled decision takes no geometry
     assert _loop(geo(ts=2e-4)).tick_kind == "python"
     assert _loop(CompiledClippedTDPA(ts=2e-4)).tick_kind == "compiled"
+
+
+class _PythonNaN(ClippedTDPA):
+    """A Python plug-in whose decision books a NaN dissipation (the driven tick's check)."""
+
+    name = "python-nan"
+
+    def _k3(self, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
+        return f0, f1, f2, math.nan, 0.0, 0.0
+
+
+def test_the_driven_tick_ends_a_nan_dissipation_too() -> None:
+    loop = _loop(_PythonNaN(ts=2e-4))
+    assert loop.tick_kind == "python"
+    for _ in range(200):
+        loop.run(20)
+        if loop.diverged:
+            break
+    assert "the PC 'python-nan' returned dissipated=nan" in loop.diverged_reason
+
+
+class _Drained(ClippedTDPA):
+    """A plug-in with a horizon: it drains its reservoir over 10 ms (the demand of
+    ``PassivityController.demand_energy``), which the compiled form reads from ``params``."""
+
+    name = "drained"
+
+    def __init__(self, ts: float = 2e-4, observer: str = "displacement") -> None:
+        super().__init__(ts, observer)
+        self._drain = ts / 0.01
+
+
+class _CompiledDrained(_Drained):
+    name = "compiled-drained"
+    compiled_kernel = staticmethod(clipped_tdpa)
+
+
+@pytest.mark.parametrize("observer", ["displacement", "power"])
+def test_a_drained_plugin_compiles_to_its_python_form(observer) -> None:
+    lp, a, sa = episode("python", _Drained(ts=2e-4, observer=observer), observer=observer)
+    lc, b, sb = episode("compiled", _CompiledDrained(ts=2e-4, observer=observer),
+                        observer=observer)  # fmt: skip
+    assert lc.tick_kind == "compiled"
+    _lu, c, _su = episode("python", ClippedTDPA(ts=2e-4, observer=observer), observer=observer)
+    assert not np.allclose(a["f_cmd"], c["f_cmd"])  # the drain changes the episode
+    assert_same(a, b, rtol=1e-12, atol=1e-12)
+    assert_same_stats(sa, sb)
+    assert_same_loops(lp, lc)
+
+
+def test_a_plugins_compiled_step_leaves_the_builtins_alone() -> None:
+    """The plug-in's step is the built-ins' source compiled again under names of its own: a
+    recompilation under the original names could take a cached function's machine-code symbol
+    (numba names them by qualified name and a per-process counter) and make the built-in step
+    call the plug-in's decision; that happened once in a full test run."""
+    step = kernels.plugin_step(clipped_tdpa)
+    assert step.py_func.__qualname__ != kernels.pc_step.py_func.__qualname__
+    assert step.py_func.__code__ is kernels.pc_step.py_func.__code__  # the same source
+    from haptic_gym.passivity import make_controller
+
+    rng = np.random.default_rng(0)
+    for name in ("none", "tdpa", "prioritized-box"):
+        pc = make_controller(name)
+        pc.reset(-1e-3)
+        pc_id, params, state = kernels.kernel_spec(pc, dx_from_v=True)
+        out = np.zeros(kernels.OUT_SIZE)
+        for _ in range(50):
+            f, v, m = rng.normal(size=3) * 3, rng.normal(size=3), np.array([3.0, 4.0, 5.0])
+            res = pc.step(f, v, m)
+            kernels.pc_step(pc_id, params, state, f, v, m, v, state[1:4].copy(), out)
+            np.testing.assert_allclose(out[:3], res.f_cmd, rtol=1e-12, atol=1e-12)

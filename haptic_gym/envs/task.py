@@ -38,6 +38,7 @@ REWARD_TERMS = (
     "anisotropy",
     "diversity",
     "hand_force",
+    "force_error",
 )
 #: The terms each reward mode uses (the others are 0 in that mode).
 MODE_TERMS: dict[str, tuple[str, ...]] = {
@@ -48,6 +49,7 @@ MODE_TERMS: dict[str, tuple[str, ...]] = {
         "inversion",
         "oscillation",
         "hand_force",
+        "force_error",
     ),
     "anisotropic": ("contact", "anisotropy", "diversity", "hand_force"),
     "zero": (),
@@ -64,9 +66,13 @@ DEFAULT_REWARD_WEIGHTS: dict[str, float] = {
     "anisotropy": 1.0,
     "diversity": 0.5,
     "hand_force": 1.0,
+    "force_error": 0.0,
 }
 #: Names of the safety costs (``info["cost_<name>"]``), summed into ``info["cost"]``.
 COST_TERMS = ("hand_force", "workspace", "divergence")
+#: Force floor of the force-error term's normalisation (N): a step's RMS rendering error is
+#: divided by its RMS reference force plus this.
+FORCE_ERROR_FLOOR = 1.0
 #: Force floor of the oscillation term's normalisation (N).
 OSCILLATION_FORCE_FLOOR = 1.0
 #: Joint-speed ratio (dominant / next) at which the anisotropy term saturates.
@@ -190,6 +196,11 @@ class WallTask:
             den = abs(fn) + abs(self._prev_fn) + OSCILLATION_FORCE_FLOOR
             t["oscillation"] = w["oscillation"] * abs(fn - self._prev_fn) / den
         share = run.contact_ticks / n
+        if "force_error" in on and run.contact_ticks and w["force_error"]:
+            c = run.contact_ticks
+            err = math.sqrt(run.force_error_sq / c)
+            ref = math.sqrt(run.force_ref_sq / c)
+            t["force_error"] = w["force_error"] * share * err / (ref + FORCE_ERROR_FLOOR)
         if "contact" in on:
             t["contact"] = w["contact"] * share
         if "anisotropy" in on and share > 0.0:

@@ -485,8 +485,16 @@ def actuate(cfg, st, tk, io, out, pend, buf, ctrl, spring, idx, acc):
     st[L.S_H + 1] = h1
     st[L.S_H + 2] = h2
     contact = tk[L.K_CONTACT] != 0.0
-    if contact and (a02 * k0 / b0 + a12 * k1 / b1 + a22 * k2 / b2) < cfg[L.C_PULL]:
-        acc[L.A_INV] += 1.0  # the commanded force pulls into the wall
+    if contact:
+        if (a02 * k0 / b0 + a12 * k1 / b1 + a22 * k2 / b2) < cfg[L.C_PULL]:
+            acc[L.A_INV] += 1.0  # the commanded force pulls into the wall
+        # the rendering error, as metrics' force_rms_error: f_applied = J⁻ᵀ τ_applied against
+        # the reference ref_scale·f_wall (along +z)
+        fa = _force(a00, a01, a02, a10, a11, a12, a20, a21, a22, b0, b1, b2, h0, h1, h2)
+        rz = tk[L.K_S] * tk[L.K_FZ]
+        ez = fa[2] - rz
+        acc[L.A_FERR] += fa[0] * fa[0] + fa[1] * fa[1] + ez * ez
+        acc[L.A_FREF] += rz * rz
     if cart:
         st[L.S_FH], st[L.S_FH + 1], st[L.S_FH + 2] = _force(
             a00, a01, a02, a10, a11, a12, a20, a21, a22, b0, b1, b2, h0, h1, h2

@@ -20,6 +20,9 @@ class RunStats:
         dissipated: Energy the PC predicts it dissipated (J).
         scaled_ticks: Ticks whose reference was scaled into the actuator box.
         max_penetration: Deepest penetration (m); ``-inf`` without contact.
+        force_error_sq: Σ over contact ticks of ``‖f_applied - ref_scale·f_wall‖²`` (N²): the
+            rendering error ``metrics`` takes the RMS of (``force_rms_error``).
+        force_ref_sq: Σ over contact ticks of ``‖ref_scale·f_wall‖²`` (N²).
     """
 
     ticks: int
@@ -30,3 +33,5 @@ class RunStats:
     dissipated: float
     scaled_ticks: int
     max_penetration: float
+    force_error_sq: float = 0.0
+    force_ref_sq: float = 0.0

@@ -23,6 +23,7 @@ import os
 from typing import Any
 
 import mujoco
+import numba
 import numpy as np
 
 from haptic_gym.device.kinematics import sym3
@@ -167,6 +168,15 @@ def _bad_command(pc: Any, res: Any) -> str:
     )
 
 
+def _bad_result(pc: Any, dissipated: Any, alpha: Any, alpha_o: Any) -> str:
+    """The divergence reason for a PC whose command is usable but whose dissipation or damping
+    is not a finite number (the observer would book it: a NaN switches the PC off)."""
+    return (
+        f"the PC {_name(pc)!r} returned dissipated={dissipated!r}, alpha={alpha!r}, "
+        f"alpha_o={alpha_o!r} (expected finite numbers)"
+    )
+
+
 def _pc_raised(pc: Any, exc: BaseException) -> str:
     """The divergence reason for a PC whose ``step`` raised: its name and the exception."""
     name = _name(pc)
@@ -186,6 +196,8 @@ def _stats(acc: np.ndarray, ts: float) -> RunStats:
         a[L.A_DISS],
         int(a[L.A_SCALED]),
         a[L.A_MAXPEN],
+        a[L.A_FERR],
+        a[L.A_FREF],
     )
 
 
@@ -229,14 +241,23 @@ def run_compiled(
         stages.run_ticks(*args)
     else:  # a plug-in's compiled decision: the same ticks compiled again around it
         ticks = stages.plugin_ticks(kernels.compiled_kernel_of(pc), _name(pc))
+        if not ticks.signatures:  # compiled before the run: a failure here is a refusal
+            try:
+                ticks.compile(tuple(numba.typeof(a) for a in args))
+            except Exception as exc:
+                msg = " ".join(str(exc).split())[:400]
+                raise ValueError(
+                    f"the compiled_kernel of {_name(pc)!r} does not compile into the tick "
+                    f"({type(exc).__name__}: {msg})"
+                ) from None
         try:
             ticks(*args)
         except Exception as exc:  # raised inside the plug-in's function: blamed on it
             kernels.write_back(pc, pc_state)
             if isinstance(exc, kernels.BadCommand):
                 return _stats(acc, loop.ts), (
-                    f"the PC {_name(pc)!r} returned an unusable command from its "
-                    "compiled_kernel (expected 3 finite numbers)"
+                    f"the PC {_name(pc)!r} returned an unusable result from its "
+                    "compiled_kernel (expected 6 finite numbers)"
                 )
             return _stats(acc, loop.ts), _pc_raised(pc, exc)
     geo = loop.cfg_geo
@@ -309,13 +330,17 @@ def run_driven(loop: Any, n: int) -> tuple[RunStats, str]:
         if not (isfinite(c0) and isfinite(c1) and isfinite(c2)):
             diverged = _bad_command(pc, res)
             break
+        ds, al, ao = res.dissipated, res.alpha, res.alpha_o
+        if not (isfinite(ds) and isfinite(al) and isfinite(ao)):
+            diverged = _bad_result(pc, ds, al, ao)
+            break
         out[0] = c0
         out[1] = c1
         out[2] = c2
         out[3] = res.energy
-        out[4] = res.dissipated
-        out[5] = res.alpha
-        out[6] = res.alpha_o
+        out[4] = ds
+        out[5] = al
+        out[6] = ao
         actuate(cfg, st, tk, io, out, pend, buf, ctrl, spring, idx, acc)
         step(model, data, nsub)
     if acc[L.A_DONE] and not code and not diverged:

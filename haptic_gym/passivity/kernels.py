@@ -56,6 +56,7 @@ shared with ``base.py`` are copied here and checked at import rather than read f
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable
 from typing import Any
@@ -1216,7 +1217,12 @@ def plugin_step(fn: Callable[..., Any], owner: str = "") -> Any:
             "of 11 floats (ts, f0, f1, f2, v0, v1, v2, e, m0, m1, m2) that numba compiles in "
             "nopython mode, or leave it out to run through the Python-driven tick"
         ) from None
-    if not (isinstance(r, tuple) and len(r) == 6):
+    real = (int, float, np.integer, np.floating)
+    if not (
+        isinstance(r, tuple)
+        and len(r) == 6
+        and all(isinstance(x, real) and not isinstance(x, (bool, np.bool_)) for x in r)
+    ):
         raise ValueError(
             f"{who} returned {r!r}; expected a tuple of 6 numbers "
             "(c0, c1, c2, dissipated, alpha, alpha_o)"
@@ -1225,14 +1231,23 @@ def plugin_step(fn: Callable[..., Any], owner: str = "") -> Any:
     def decision(pc_id, ts, cap, geo, f0, f1, f2, v0, v1, v2, e, m0, m1, m2):
         c = jfn(ts, f0, f1, f2, v0, v1, v2, e, m0, m1, m2)
         c0, c1, c2 = float(c[0]), float(c[1]), float(c[2])
-        x = c0 + c1 + c2
-        if x - x != 0.0:
-            raise BadCommand("returned a command that is not three finite numbers")
-        return c0, c1, c2, float(c[3]), float(c[4]), float(c[5])
+        d, a, ao = float(c[3]), float(c[4]), float(c[5])
+        # NaN for any value that is not finite (x - x overflows for none of them)
+        if (c0 - c0) + (c1 - c1) + (c2 - c2) + (d - d) + (a - a) + (ao - ao) != 0.0:
+            raise BadCommand("returned a result that is not six finite numbers")
+        return c0, c1, c2, d, a, ao
 
     k3 = numba.njit(decision)
     # the built-ins' own step, compiled again with the plug-in's decision in place of _k3
     step = rebind(pc_step, _step_core=rebind(_step_core, _k3=k3))
+    try:  # compiled now (not run), so that a failure is a refusal, not a mid-run divergence
+        arr = numba.typeof(np.zeros(3))
+        step.compile((numba.typeof(PLUGIN_ID), *([arr] * 8)))
+    except Exception as exc:
+        msg = " ".join(str(exc).split())[:400]
+        raise ValueError(
+            f"{who} does not compile into haptic_gym's step ({type(exc).__name__}: {msg})"
+        ) from None
     _DECISIONS[id(fn)] = (fn, step)
     return step
 
@@ -1263,8 +1278,16 @@ def rebind(dispatcher: Any, **names: Any) -> Any:
     fn = types.FunctionType(
         py.__code__, {**py.__globals__, **names}, py.__name__, py.__defaults__, py.__closure__
     )
-    fn.__qualname__ = py.__qualname__
+    # A name of its own: numba's machine-code symbols are the qualified name plus a counter of
+    # this process, and a cached function loaded from disk carries the counter of the process
+    # that compiled it. Under the original name a recompilation here can take the cached
+    # function's symbol, and the linker then calls one for the other (measured: the built-in
+    # pc_step ran a plug-in's decision).
+    fn.__qualname__ = f"{py.__qualname__}__rebound{next(_REBOUND)}"
     return numba.njit(cache=False)(fn)
+
+
+_REBOUND = itertools.count(1)
 
 
 def plugin_spec(pc: object, dx_from_v: bool = False) -> tuple[int, np.ndarray, np.ndarray] | None:

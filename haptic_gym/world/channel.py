@@ -12,15 +12,18 @@ calls as it is (numba-compiled when numba is installed, the same source interpre
 Models (``ChannelConfig``):
 
 * constant one-way delay ``delay_s`` (0 to 0.35 s);
-* exponential jitter on top, mean ``jitter_s``: in order (a packet never overtakes the one sent
-  before it, a FIFO queue: its arrival is ``max(own, previous arrival)``) or, with
-  ``reorder=True``, each packet on its own;
+* exponential jitter on top, mean ``jitter_s``: in order (a packet never overtakes the one
+  delivered before it, a FIFO queue: its arrival is ``max(own, previous packet's arrival)``,
+  decided when it is sent, so that slots the codec holds back and lost packets do not queue)
+  or, with ``reorder=True``, each packet on its own;
 * Gilbert–Elliott burst loss (the two-state Gilbert model: every packet is delivered in the
   good state and lost in the bad one): stationary loss share ``loss`` and mean burst length
   ``burst`` packets, i.e. ``P(bad → good) = 1/burst`` and
-  ``P(good → bad) = loss/(burst (1 - loss))``;
+  ``P(good → bad) = loss/(burst (1 - loss))``; ``burst=None`` is independent loss
+  (``burst = 1/(1 - loss)``, which makes both rows of the chain the same);
 * replay of a recorded per-packet delay trace (``trace``: one-way delays in seconds, one per
-  packet, repeated when the episode is longer; a CSV with one column, ``load_trace``);
+  packet, repeated when the episode is longer, as recorded: no queue is added; a CSV with one
+  column, ``load_trace``);
 * the perceptual deadband codec (``codec="deadband"``, Weber fraction ``k``; Hinterseer &
   Steinbach 2006): a sample is sent only when it differs from the last one sent by more than
   ``k`` times that one's norm (``‖x − x_sent‖ > k ‖x_sent‖``); the other slots send nothing.
@@ -80,7 +83,9 @@ R_LAST_SENT = 4  # sequence number of the last packet sent (-1: none)
 R_PAYLOAD = 5  # WIDTH numbers: the applied packet's flow or effort
 R_KEPT = R_PAYLOAD + WIDTH  # WIDTH numbers: the codec's last sent sample
 R_RECEIVED = R_KEPT + WIDTH  # packets delivered so far (arrived, sent and not lost)
-STATE_SIZE = R_RECEIVED + 1
+R_LAST_SLOT = R_RECEIVED + 1  # the last slot the sender decided (sent or held back; -1: none)
+R_LAST_ARRIVAL = R_LAST_SLOT + 1  # arrival time of the last packet queued (s), in order
+STATE_SIZE = R_LAST_ARRIVAL + 1
 
 # a packet's row in ``packets``: payload, energy, sent flag
 K_ENERGY = WIDTH
@@ -106,9 +111,11 @@ class ChannelConfig:
         jitter_s: Mean of the exponential jitter added to each packet's delay (s), 0 to 0.35.
         reorder: True: each packet's delay is its own, so packets may overtake; False: in order.
         loss: Stationary share of packets lost, in [0, 1).
-        burst: Mean length of a loss burst (packets), >= 1.
-        trace: Recorded one-way delays (s), one per packet, replayed in place of ``delay_s``
-            and ``jitter_s`` (repeated when the episode is longer); empty: none.
+        burst: Mean length of a loss burst (packets), >= 1; ``None`` (default): independent
+            losses, the burst ``1/(1 - loss)`` of a memoryless channel.
+        trace: Recorded one-way delays (s), one per packet, replayed as recorded in place of
+            ``delay_s`` and ``jitter_s`` (repeated when the episode is longer; the recorded
+            delays already hold the network's order, so no queue is added); empty: none.
         codec: ``"none"`` or ``"deadband"``.
         k: The deadband's Weber fraction (> 0), used with ``codec="deadband"``.
     """
@@ -118,7 +125,7 @@ class ChannelConfig:
     jitter_s: float = 0.0
     reorder: bool = False
     loss: float = 0.0
-    burst: float = 1.0
+    burst: float | None = None
     trace: tuple[float, ...] = field(default=())
     codec: str = "none"
     k: float = 0.1
@@ -143,8 +150,16 @@ class ChannelConfig:
             raise bad("jitter_s", f"a mean jitter in [0, {MAX_JITTER_S:g}] s")
         if not 0.0 <= real("loss") < 1.0:
             raise bad("loss", "a loss share in [0, 1)")
-        if real("burst") < 1.0:
-            raise bad("burst", "a mean burst length >= 1 packet")
+        if self.burst is not None:
+            if real("burst") < 1.0:
+                raise bad("burst", "a mean burst length >= 1 packet, or None")
+            p = self.loss / (self.burst * (1.0 - self.loss))
+            if p > 1.0:
+                raise ChannelError(
+                    f"loss {self.loss!r} with mean burst {self.burst!r} packets is not a Gilbert "
+                    f"chain (P(good → bad) = {p:.3g} > 1): lower the loss, lengthen the bursts, "
+                    "or give burst=None for independent losses"
+                )
         if not isinstance(self.reorder, (bool, np.bool_)):
             raise bad("reorder", "True or False")
         if self.codec not in CODECS:
@@ -157,7 +172,22 @@ class ChannelConfig:
             raise ChannelError(
                 f"trace[{i}] must be a one-way delay in [0, 10] s, got {self.trace[i]!r}"
             )
+        if tr and (self.delay_s or self.jitter_s):
+            raise ChannelError(
+                f"a trace replaces delay_s and jitter_s; got a trace of {len(tr)} delays with "
+                f"delay_s={self.delay_s!r}, jitter_s={self.jitter_s!r}: give one or the other"
+            )
         object.__setattr__(self, "trace", tr)
+
+    @property
+    def mean_burst(self) -> float:
+        """The mean loss burst in packets (``1/(1 - loss)`` for independent losses)."""
+        return 1.0 / (1.0 - self.loss) if self.burst is None else float(self.burst)
+
+    @property
+    def fifo(self) -> bool:
+        """True when packets leave in order (no reordering and no replayed trace)."""
+        return not (self.reorder or self.trace)
 
 
 def load_trace(path: str | Path) -> tuple[float, ...]:
@@ -190,12 +220,17 @@ class Schedule:
 
     Attributes:
         send_t: Send time of each slot (s), ``i / rate``.
-        arrival_t: Arrival time of each slot's packet (s); ``inf`` when it is lost.
-        order: Slot indices sorted by arrival time (ties by slot), lost ones last.
+        raw_t: Each slot's send time plus its own delay (s); ``inf`` when its packet is lost.
+        fifo: Packets leave in order: a sent packet arrives at
+            ``max(raw_t[i], arrival of the last packet delivered before it)``, decided when it
+            is sent (slots the codec holds back and lost packets do not queue).
+        order: The order a receiver takes slots in: by slot when ``fifo`` (arrivals are then
+            non-decreasing in the slot), else by ``raw_t`` (ties by slot, lost ones last).
     """
 
     send_t: np.ndarray
-    arrival_t: np.ndarray
+    raw_t: np.ndarray
+    fifo: bool
     order: np.ndarray
 
     @property
@@ -211,12 +246,7 @@ def _gilbert(n: int, loss: float, burst: float, rng: np.random.Generator) -> np.
     if loss <= 0.0:
         return lost
     r = 1.0 / burst  # bad -> good
-    p = loss * r / (1.0 - loss)  # good -> bad
-    if p > 1.0:
-        raise ChannelError(
-            f"loss {loss!r} with mean burst {burst!r} packets is not a Gilbert chain "
-            f"(P(good → bad) = {p:.3g} > 1): lower the loss or lengthen the bursts"
-        )
+    p = loss * r / (1.0 - loss)  # good -> bad (<= 1: ChannelConfig checks)
     u = rng.random(n + 1)
     bad = u[0] < loss
     for i in range(n):
@@ -233,6 +263,10 @@ def make_schedule(config: ChannelConfig, duration: float, rng: np.random.Generat
         duration: Seconds of sending (slots ``0 .. ceil(duration·rate)``).
         rng: The episode's generator for this direction.
     """
+    if isinstance(duration, bool) or not (
+        isinstance(duration, (int, float)) and math.isfinite(duration) and duration >= 0.0
+    ):
+        raise ChannelError(f"duration must be a finite number of seconds >= 0, got {duration!r}")
     n = math.ceil(duration * config.rate) + 1
     send = np.arange(n) / config.rate
     if config.trace:
@@ -242,23 +276,24 @@ def make_schedule(config: ChannelConfig, duration: float, rng: np.random.Generat
         delay = np.full(n, config.delay_s)
         if config.jitter_s > 0.0:
             delay = delay + rng.exponential(config.jitter_s, n)
-    arrival = send + delay
-    if not config.reorder:  # FIFO: a packet waits for the one sent before it
-        arrival = np.maximum.accumulate(arrival)
-    lost = _gilbert(n, config.loss, config.burst, rng)
-    arrival = np.where(lost, np.inf, arrival)
-    order = np.lexsort((np.arange(n), arrival))
-    return Schedule(send, arrival, order)
+    lost = _gilbert(n, config.loss, config.mean_burst, rng)
+    raw = np.where(lost, np.inf, send + delay)
+    order = np.arange(n) if config.fifo else np.lexsort((np.arange(n), raw))
+    return Schedule(send, raw, config.fifo, order)
 
 
 @_njit
-def send(state, packets, seq, x0, x1, x2, energy, codec_k):
-    """The sender's side of slot ``seq``: the codec decides, the packet is written.
+def send(state, packets, arrival_t, fifo, seq, x0, x1, x2, energy, codec_k):
+    """The sender's side of slot ``seq``: the codec decides, the packet is written and, in
+    order, queued behind the last one.
 
     Args:
         state: float64[STATE_SIZE], the channel's state (the codec's last sent sample).
         packets: float64[slots, PACKET_SIZE], the packets' payloads.
-        seq: The slot (its packet's sequence number).
+        arrival_t: float64[slots], this episode's arrival times: the schedule's ``raw_t``,
+            rewritten here for a packet queued behind a later one when ``fifo``.
+        fifo: The schedule's ``fifo``.
+        seq: The slot (its packet's sequence number); slots are sent in increasing order.
         x0, x1, x2: The flow or effort sampled now.
         energy: The sender's cumulative input energy (J), non-decreasing.
         codec_k: The deadband's Weber fraction, or 0.0 for no codec (every slot sent).
@@ -266,6 +301,7 @@ def send(state, packets, seq, x0, x1, x2, energy, codec_k):
     Returns:
         1 when a packet was sent, 0 when the codec held it back.
     """
+    state[R_LAST_SLOT] = seq
     if codec_k > 0.0 and state[R_LAST_SENT] >= 0.0:
         d0 = x0 - state[R_KEPT]
         d1 = x1 - state[R_KEPT + 1]
@@ -284,18 +320,26 @@ def send(state, packets, seq, x0, x1, x2, energy, codec_k):
     state[R_KEPT + 1] = x1
     state[R_KEPT + 2] = x2
     state[R_LAST_SENT] = seq
+    a = arrival_t[seq]
+    if fifo and a != math.inf:  # lost packets do not hold the queue
+        if a < state[R_LAST_ARRIVAL]:
+            a = state[R_LAST_ARRIVAL]
+            arrival_t[seq] = a
+        state[R_LAST_ARRIVAL] = a
     return 1
 
 
 @_njit
 def receive(state, packets, send_t, arrival_t, order, t):
     """The receiver's side at time ``t``: every packet that has arrived by then (within
-    :data:`TIME_EPS`) is taken in arrival order; the newest (highest sequence number) is applied, and the largest energy kept.
+    :data:`TIME_EPS`) is taken in arrival order; the newest (highest sequence number) is
+    applied, and the largest energy kept.
 
     Args:
         state: float64[STATE_SIZE], updated in place.
         packets: As :func:`send`.
-        send_t, arrival_t, order: The :class:`Schedule`'s arrays.
+        send_t, order: The :class:`Schedule`'s arrays.
+        arrival_t: This episode's arrival times (:func:`send`'s).
         t: The receiver's clock (s).
 
     Returns:
@@ -303,14 +347,18 @@ def receive(state, packets, send_t, arrival_t, order, t):
     """
     j = int(state[R_NEXT])
     n = order.shape[0]
+    decided = state[R_LAST_SLOT]
     got = 0
     while j < n:
         i = order[j]
+        if i > decided:  # the sender has not come to this slot yet: wait for it
+            break
+        if packets[i, K_SENT] == 0.0 or arrival_t[i] == math.inf:  # held back, or lost
+            j += 1
+            continue
         if arrival_t[i] > t + TIME_EPS:
             break
         j += 1
-        if packets[i, K_SENT] == 0.0:  # the codec held this slot back: nothing travelled
-            continue
         got += 1
         e = packets[i, K_ENERGY]
         if e > state[R_ENERGY]:
@@ -331,6 +379,8 @@ def new_state() -> np.ndarray:
     s = np.zeros(STATE_SIZE)
     s[R_SEQ] = -1.0
     s[R_LAST_SENT] = -1.0
+    s[R_LAST_SLOT] = -1.0
+    s[R_LAST_ARRIVAL] = -math.inf
     return s
 
 
@@ -347,6 +397,7 @@ class Channel:
     def __init__(self, config: ChannelConfig, duration: float, rng: np.random.Generator):
         self.config = config
         self.schedule = make_schedule(config, duration, rng)
+        self.arrival_t = self.schedule.raw_t.copy()
         self.packets = np.zeros((self.schedule.slots, PACKET_SIZE))
         self.state = new_state()
         self._k = config.k if config.codec == "deadband" else 0.0
@@ -357,15 +408,21 @@ class Channel:
         energy (J); returns whether the codec let it through."""
         if not 0 <= seq < self.schedule.slots:
             raise ChannelError(f"seq must be a slot in [0, {self.schedule.slots}), got {seq!r}")
+        if seq <= self.state[R_LAST_SLOT]:
+            raise ChannelError(
+                f"slots are sent in increasing order: got {seq!r} after "
+                f"{int(self.state[R_LAST_SLOT])}"
+            )
         v = [float(a) for a in x] + [0.0] * (WIDTH - len(x))
-        ok = send(self.state, self.packets, seq, v[0], v[1], v[2], float(energy), self._k)
+        ok = send(self.state, self.packets, self.arrival_t, self.schedule.fifo, seq, v[0], v[1],
+                  v[2], float(energy), self._k)  # fmt: skip
         self.sent += int(ok)
         return bool(ok)
 
     def receive(self, t: float) -> int:
         """Take what has arrived by ``t`` (s); returns how many packets."""
         s = self.schedule
-        return int(receive(self.state, self.packets, s.send_t, s.arrival_t, s.order, float(t)))
+        return int(receive(self.state, self.packets, s.send_t, self.arrival_t, s.order, float(t)))
 
     @property
     def energy(self) -> float:

@@ -84,6 +84,12 @@ EMPHASES: dict[str, Emphasis] = {
         "chatter_share",
         "the normal force changing from step to step in contact (x4)",
     ),
+    "force": Emphasis(
+        "adversarial",
+        {"force_error": 4.0},
+        "force_rms_error",
+        "the rendered force off the wall's reference in contact (weight 0 -> 4)",
+    ),
     "explore": Emphasis(
         "anisotropic",
         {},
