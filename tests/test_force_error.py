@@ -1,9 +1,9 @@
 """The rendering-error counters of a run and the ``force_error`` reward term built on them.
 
-The loop sums, over contact ticks, ``‖f_applied - ref_scale·f_wall‖²`` and the reference's
-square (:class:`haptic_gym.loop.RunStats`); their RMS must be the trace metric
+The loop sums, over contact ticks, ``‖f_applied - ref_scale·f_wall‖²``
+(:class:`haptic_gym.loop.RunStats`); its RMS must be the trace metric
 ``force_rms_error`` over the same ticks, in both ticks. The env's ``force_error`` term (off by
-default, the stress ``force`` emphasis turns it on) is ``w · c · e / (r + 1 N)``.
+default, the stress ``force`` emphasis turns it on) is ``w · c · e / 10 N``.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import haptic_gym  # noqa: F401  (registers the envs)
-from haptic_gym.envs.task import FORCE_ERROR_FLOOR, REWARD_TERMS
+from haptic_gym.envs.task import FORCE_ERROR_SCALE, REWARD_TERMS
 from haptic_gym.loop import HapticLoop
 from haptic_gym.metrics import transparency
 from haptic_gym.passivity import make_controller
@@ -30,22 +30,18 @@ def test_the_run_counters_are_the_traces_force_error(pc, tick) -> None:
     loop = HapticLoop(make_controller(pc), wall=Wall(height=WALL, active=True), tick=tick)
     loop.reset(position=(0.0, 0.0, WALL + 0.003), target=(0.0, 0.0, WALL - 0.05))
     loop.enable_trace(3000)
-    err = ref = 0.0
+    err = 0.0
     contact = 0
     for k in range(150):
         if k == 75:
             loop.set_target_velocity((0.08, -0.03, 0.0))
         s = loop.run(20)
         err += s.force_error_sq
-        ref += s.force_ref_sq
         contact += s.contact_ticks
     tr = loop.trace
     assert contact == int(np.sum(tr["contact"])) > 1000
     m = transparency(tr)
     assert math.sqrt(err / contact) == pytest.approx(m["force_rms_error"], rel=1e-9)
-    c = np.asarray(tr["contact"], dtype=bool)
-    want_ref = np.sum((np.asarray(tr["f_wall"])[c, 2] * np.asarray(tr["ref_scale"])[c]) ** 2)
-    assert ref == pytest.approx(want_ref, rel=1e-9)
     if pc != "none":
         assert err > 0.0  # the PC took the force off the reference somewhere
 
@@ -78,6 +74,5 @@ def test_the_force_error_term_is_off_by_default_and_its_formula_when_on() -> Non
         c = run.contact_ticks
         want = 0.0
         if c:
-            e, ref = math.sqrt(run.force_error_sq / c), math.sqrt(run.force_ref_sq / c)
-            want = 4.0 * (c / run.ticks) * e / (ref + FORCE_ERROR_FLOOR)
+            want = 4.0 * (c / run.ticks) * math.sqrt(run.force_error_sq / c) / FORCE_ERROR_SCALE
         assert i_on["reward_force_error"] == pytest.approx(want, rel=1e-12, abs=1e-15)

@@ -142,11 +142,11 @@ class HapticWallEnv(gym.Env):
     * ``hand_force``: ``-w · max(0, |F_hand| - hand_force_limit) / hand_force_limit``, a
       penalty (<= 0): the operator wins through its motion, not by pushing harder than a
       person;
-    * ``force_error``: ``w · c · e / (r + 1 N)``, ``c`` the share of the step's ticks in
-      contact, ``e`` and ``r`` the RMS over those ticks of the rendering error
-      ``‖f_applied - ref_scale·f_wall‖`` (the metric ``force_rms_error``) and of the reference
-      ``‖ref_scale·f_wall‖`` (N): how far the PC takes the rendered force off the wall's.
-      Its default weight is 0 (``haptic-gym stress``'s ``force`` emphasis sets it to 4).
+    * ``force_error``: ``w · c · e / 10 N``, ``c`` the share of the step's ticks in contact,
+      ``e`` the RMS over those ticks of the rendering error ``‖f_applied - ref_scale·f_wall‖``
+      (the metric ``force_rms_error``, N): how far the PC takes the rendered force off the
+      wall's. Its default weight is 0 (``haptic-gym stress``'s ``force`` emphasis sets it to
+      4).
 
     ``reward_mode="anisotropic"`` (diverse motions that keep contact while driving one joint
     much harder than the others, the condition of the paper's Experiment 1), with ``c`` the

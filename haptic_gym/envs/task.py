@@ -70,9 +70,11 @@ DEFAULT_REWARD_WEIGHTS: dict[str, float] = {
 }
 #: Names of the safety costs (``info["cost_<name>"]``), summed into ``info["cost"]``.
 COST_TERMS = ("hand_force", "workspace", "divergence")
-#: Force floor of the force-error term's normalisation (N): a step's RMS rendering error is
-#: divided by its RMS reference force plus this.
-FORCE_ERROR_FLOOR = 1.0
+#: Force scale of the force-error term (N): a step's RMS rendering error is divided by this,
+#: not by the step's own reference (a relative error paid most for light touches: an operator
+#: trained on it found 2.3 N of RMS error against prioritized-active-set where the chatter
+#: emphasis found 5.9 N).
+FORCE_ERROR_SCALE = 10.0
 #: Force floor of the oscillation term's normalisation (N).
 OSCILLATION_FORCE_FLOOR = 1.0
 #: Joint-speed ratio (dominant / next) at which the anisotropy term saturates.
@@ -197,10 +199,8 @@ class WallTask:
             t["oscillation"] = w["oscillation"] * abs(fn - self._prev_fn) / den
         share = run.contact_ticks / n
         if "force_error" in on and run.contact_ticks and w["force_error"]:
-            c = run.contact_ticks
-            err = math.sqrt(run.force_error_sq / c)
-            ref = math.sqrt(run.force_ref_sq / c)
-            t["force_error"] = w["force_error"] * share * err / (ref + FORCE_ERROR_FLOOR)
+            err = math.sqrt(run.force_error_sq / run.contact_ticks)
+            t["force_error"] = w["force_error"] * share * err / FORCE_ERROR_SCALE
         if "contact" in on:
             t["contact"] = w["contact"] * share
         if "anisotropy" in on and share > 0.0:

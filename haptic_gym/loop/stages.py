@@ -494,7 +494,6 @@ def actuate(cfg, st, tk, io, out, pend, buf, ctrl, spring, idx, acc):
         rz = tk[L.K_S] * tk[L.K_FZ]
         ez = fa[2] - rz
         acc[L.A_FERR] += fa[0] * fa[0] + fa[1] * fa[1] + ez * ez
-        acc[L.A_FREF] += rz * rz
     if cart:
         st[L.S_FH], st[L.S_FH + 1], st[L.S_FH + 2] = _force(
             a00, a01, a02, a10, a11, a12, a20, a21, a22, b0, b1, b2, h0, h1, h2

@@ -101,8 +101,7 @@ A_DONE, A_CONTACT, A_VIOL, A_INV, A_SCALED = 0, 1, 2, 3, 4
 A_EXCESS, A_DISS, A_MAXPEN, A_DIVERGED, A_OVERFLOW = 5, 6, 7, 8, 9
 A_INERTIA = 10  # 1.0: the run recomputed the damper inertia (st[S_IQ:S_IM + 6])
 A_FERR = 11  # Σ over contact ticks of ‖f_applied - ref_scale·f_wall‖² (N²)
-A_FREF = 12  # Σ over contact ticks of ‖ref_scale·f_wall‖² (N²)
-ACC_SIZE = 13
+ACC_SIZE = 12
 
 #: Divergence codes of ``acc[A_DIVERGED]``, per device kind.
 DIVERGED_REASONS = {

@@ -22,7 +22,6 @@ class RunStats:
         max_penetration: Deepest penetration (m); ``-inf`` without contact.
         force_error_sq: Σ over contact ticks of ``‖f_applied - ref_scale·f_wall‖²`` (N²): the
             rendering error ``metrics`` takes the RMS of (``force_rms_error``).
-        force_ref_sq: Σ over contact ticks of ``‖ref_scale·f_wall‖²`` (N²).
     """
 
     ticks: int
@@ -34,4 +33,3 @@ class RunStats:
     scaled_ticks: int
     max_penetration: float
     force_error_sq: float = 0.0
-    force_ref_sq: float = 0.0

@@ -197,7 +197,6 @@ def _stats(acc: np.ndarray, ts: float) -> RunStats:
         int(a[L.A_SCALED]),
         a[L.A_MAXPEN],
         a[L.A_FERR],
-        a[L.A_FREF],
     )
 
 
