@@ -1118,6 +1118,114 @@ def pc_run_geometry(pc_id, params, state, f_ref, v, f_max, geom, outs):
     return _replay(pc_id, params, state, f_ref, v, f_max, geom, outs)
 
 
+# ====================================================================== two-port side
+# One side of a teleoperation two-port (Ryu, Artigas & Preusche, Mechatronics 2010; written
+# as in Coelho, Singh, Kondak & Ott, ICRA 2020, Sec. II): the port's work split by its sign
+# into monotone E_in and E_out, the observed energy W = E_in^peer - E_out + E_PC, then the
+# same PC decision (_k3) on W. Same arguments as pc_step, with a longer state.
+
+#: ``state`` layout of :func:`two_port_step`: ``[W (J), f_held (3), E_in (J), E_out (J),
+#: E_PC (J), E_in^peer (J)]``. ``E_in^peer`` is the caller's to write: the largest cumulative
+#: input energy the channel has delivered from the other side.
+TP_W, TP_HELD, TP_IN, TP_OUT, TP_PC, TP_PEER = 0, 1, 4, 5, 6, 7
+TP_STATE_SIZE = 8
+
+
+@_njit
+def _two_port_core(
+    pc_id, ts, power, dx_from_v, cap, drain, geo, state, f0, f1, f2, v0, v1, v2, m0, m1, m2, dx,
+    held, old,
+):  # fmt: skip
+    """One two-port tick on scalars; returns ``(status, new state (8), new out (7))``."""
+    d0, d1, d2 = dx
+    h0, h1, h2 = held
+    w = _observe(power, dx_from_v, ts, f0, f1, f2, v0, v1, v2, d0, d1, d2, h0, h1, h2)
+    if not _finite_inputs(f0 + f1 + f2 + v0 + v1 + v2 + w + state[7], m0, m1, m2):
+        return BAD_INPUT, state, old
+    # w > 0: the device did work on its side's operator or environment (energy left the port)
+    e_in = state[4] - w if w < 0.0 else state[4]
+    e_out = state[5] + w if w > 0.0 else state[5]
+    e_pc = state[6]
+    e = state[7] - e_out + e_pc
+    ea = e
+    if drain > 0.0:  # the horizon's demand, as _step_core
+        out = ts * (f0 * v0 + f1 * v1 + f2 * v2)
+        ea = (e * drain if e > 0.0 else e) - (out if out > 0.0 else 0.0)
+    if ea < 0.0:
+        c0, c1, c2, diss, a, ao = _k3(pc_id, ts, cap, geo, f0, f1, f2, v0, v1, v2, ea, m0, m1, m2)
+        if power:  # the power form books the PC's dissipation when it is commanded
+            e_pc += diss
+    else:
+        c0, c1, c2, diss, a, ao = f0, f1, f2, 0.0, 0.0, 0.0
+    e_after = state[7] - e_out + e_pc
+    return (
+        OK,
+        (e_after, c0, c1, c2, e_in, e_out, e_pc, state[7]),
+        (c0, c1, c2, e, diss, a, ao),
+    )
+
+
+@_njit
+def two_port_step(pc_id, params, state, f_ref, v, f_max, dx, f_held, out):
+    """One tick of one side of a two-port: book the port's work, observe, then the PC.
+
+    The work of this tick ``w`` (the displacement form ``f_held·dx``, or ``Ts·f_ref·v``; J,
+    ``> 0`` when the device did work on what it touches) goes to ``E_out`` when positive and to
+    ``E_in`` when negative. The observed energy is ``W = E_in^peer − E_out + E_PC``: what the
+    other side put in (as the channel delivered it) minus what left here, plus what this side's
+    PC dissipated (booked when commanded in the power form; in the displacement form the
+    measured work already holds it). The PC acts on ``W`` as :func:`pc_step` acts on its
+    one-port energy.
+
+    Args:
+        pc_id, params, f_ref, v, f_max, dx, f_held, out: As :func:`pc_step`; ``out[3]`` is
+            ``W`` before the PC acts.
+        state: float64[:data:`TP_STATE_SIZE`], updated in place; the caller writes
+            ``state[TP_PEER]`` before the tick.
+
+    Returns:
+        :data:`OK`, or :data:`BAD_INPUT` with ``state`` and ``out`` unchanged.
+    """
+    status, st, o = _two_port_core(
+        pc_id,
+        params[0],
+        params[1] != 0.0,
+        params[3] != 0.0,
+        params[2],
+        params[14],
+        _geo(params, P_PULL),
+        (state[0], state[1], state[2], state[3], state[4], state[5], state[6], state[7]),
+        f_ref[0],
+        f_ref[1],
+        f_ref[2],
+        v[0],
+        v[1],
+        v[2],
+        f_max[0],
+        f_max[1],
+        f_max[2],
+        (dx[0], dx[1], dx[2]),
+        (f_held[0], f_held[1], f_held[2]),
+        (out[0], out[1], out[2], out[3], out[4], out[5], out[6]),
+    )
+    state[0] = st[0]
+    state[1] = st[1]
+    state[2] = st[2]
+    state[3] = st[3]
+    state[4] = st[4]
+    state[5] = st[5]
+    state[6] = st[6]
+    state[7] = st[7]
+    out[0] = o[0]
+    out[1] = o[1]
+    out[2] = o[2]
+    out[3] = o[3]
+    out[4] = o[4]
+    out[5] = o[5]
+    out[6] = o[6]
+    return status
+
+
 # ====================================================================== Python side
 # The functions below read a PC through its public kernel hooks (``kernel``, ``_kernel_cap``,
 # ``_kernel_minv``, ``_kstate``), so that this file imports nothing of the package.
