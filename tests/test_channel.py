@@ -44,16 +44,21 @@ def _run(cfg: ChannelConfig, seed: int, duration: float, loop_rate: float = 5000
     return ch, rows, sent_e, sent_x
 
 
-channels = st.builds(
-    ChannelConfig,
-    delay_s=st.floats(0.0, 0.05),
-    jitter_s=st.floats(0.0, 0.01),
-    reorder=st.booleans(),
-    loss=st.floats(0.0, 0.5),
-    burst=st.one_of(st.none(), st.floats(1.0, 20.0)),
-    codec=st.sampled_from(C.CODECS),
-    k=st.floats(0.01, 0.5),
-)
+def channel_configs(max_delay: float = 0.05, max_jitter: float = 0.01, max_loss: float = 0.5):
+    """Random one-direction channels: every model and the codec, within the given ranges."""
+    return st.builds(
+        ChannelConfig,
+        delay_s=st.floats(0.0, max_delay),
+        jitter_s=st.floats(0.0, max_jitter),
+        reorder=st.booleans(),
+        loss=st.floats(0.0, max_loss),
+        burst=st.one_of(st.none(), st.floats(1.0, 20.0)),
+        codec=st.sampled_from(C.CODECS),
+        k=st.floats(0.01, 0.5),
+    )
+
+
+channels = channel_configs()
 
 
 def _reference(ch: Channel, sent_e, t: float):

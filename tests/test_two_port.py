@@ -16,11 +16,11 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from test_channel import channel_configs
 
 from haptic_gym.passivity import kernels as K
 from haptic_gym.passivity import make_controller
-from haptic_gym.world import channel as C
-from haptic_gym.world.channel import Channel, ChannelConfig
+from haptic_gym.world.channel import Channel
 
 TS = 2e-4
 PER = 5  # ticks per packet: 1 kHz packets under the 5 kHz loop
@@ -69,16 +69,7 @@ def test_a_looped_back_two_port_is_the_one_port_observer() -> None:
             assert acted > 30, name  # the PC acted: W went negative and was paid
 
 
-channels = st.builds(
-    ChannelConfig,
-    delay_s=st.floats(0.0, 0.03),
-    jitter_s=st.floats(0.0, 0.005),
-    reorder=st.booleans(),
-    loss=st.floats(0.0, 0.3),
-    burst=st.one_of(st.none(), st.floats(1.0, 10.0)),
-    codec=st.sampled_from(C.CODECS),
-    k=st.floats(0.01, 0.3),
-)
+channels = channel_configs(max_delay=0.03, max_jitter=0.005, max_loss=0.3)
 
 
 @settings(max_examples=25, deadline=None)
