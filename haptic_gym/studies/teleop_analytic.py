@@ -1,0 +1,194 @@
+"""The exact sampled-data model of a 1-DoF position–force teleoperation loop, and its stability
+boundary over delay × remote stiffness (issue 23's analytic check).
+
+Two sliders (mass ``m``, damping ``b``; the loop's 5 kHz tick ``Ts``), a channel that carries
+one packet each ``per`` ticks (1 kHz) with ``d`` packets of one-way delay each way, and no PC:
+
+* **Leader**: held by the operator's hand, a spring–damper ``(k_h, b_h)`` to a still target;
+  its motor renders ``u_L = −F_r``, the environment force it received (held between packets);
+* **Follower**: a PD on the received leader position, ``u_F = k_p (x_d − x_F) − k_d v̂_F``
+  with ``v̂_F`` the backward difference of its sampled position (the loop's ideal sensing);
+  in permanent contact with the remote wall ``F_e = k_e x_F + b_e ẋ_F`` (a physical,
+  continuous spring–damper, inside the follower's plant); it sends back the measured ``F_e``;
+* every packet instant the leader's sampled position and the follower's sampled force enter
+  their queues, and the packets sent ``d`` periods earlier are applied (``d = 0``: at once).
+
+Each side's plant is discretized exactly under the zero-order hold (``expm`` of the augmented
+matrix), the queues are extra states, and the map over one packet period is
+``A = M_tick^per · M_packet``: the loop is stable iff ``ρ(A) < 1``. Linear in contact: the
+boundary says when the follower, pressed on the wall, starts to oscillate with growing
+amplitude (before it would lose contact). :func:`simulate` steps the same loop with explicit
+queues, an independent path the tests hold the eigenvalues to.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from haptic_gym.device.slider import SLIDER_DAMPING, SLIDER_MASS
+from haptic_gym.loop import TS
+
+__all__ = ["PFLoop", "boundary_stiffness", "simulate", "spectral_radius"]
+
+
+@dataclass(frozen=True)
+class PFLoop:
+    """A 1-DoF P-F teleoperation loop (SI units).
+
+    Attributes:
+        m_l, b_l: Leader mass (kg) and damping (N·s/m).
+        k_h, b_h: The operator's hand on the leader (N/m, N·s/m), to a still target.
+        m_f, b_f: Follower mass and damping.
+        kp, kd: The follower's PD gains (N/m, N·s/m): stiff, so that the force the leader
+            displays follows the remote wall's stiffness up to the boundary (with a soft PD the
+            displayed stiffness saturates at ``kp`` and no wall is stiff enough to destabilize
+            the loop).
+        k_e, b_e: The remote wall (N/m, N·s/m), in contact.
+        ts: Tick (s).
+        per: Ticks per packet.
+        d: One-way delay in packets, each way.
+    """
+
+    m_l: float = SLIDER_MASS
+    b_l: float = SLIDER_DAMPING
+    k_h: float = 2000.0
+    b_h: float = 40.0
+    m_f: float = SLIDER_MASS
+    b_f: float = SLIDER_DAMPING
+    kp: float = 20000.0
+    kd: float = 40.0
+    k_e: float = 5000.0
+    b_e: float = 0.0
+    ts: float = TS
+    per: int = 5
+    d: int = 0
+
+    def with_delay(self, delay_s: float) -> PFLoop:
+        """The loop with a one-way delay of ``delay_s`` seconds, rounded to whole packets."""
+        return replace(self, d=round(delay_s / (self.per * self.ts)))
+
+
+def _zoh(m: float, k: float, b: float, ts: float) -> tuple[np.ndarray, np.ndarray]:
+    """``Φ`` (2×2) and ``Γ`` (2,) of ``m ẍ = −k x − b ẋ + u`` under a zero-order hold."""
+    from scipy.linalg import expm
+
+    aug = np.zeros((3, 3))
+    aug[0, 1] = 1.0
+    aug[1, 0] = -k / m
+    aug[1, 1] = -b / m
+    aug[1, 2] = 1.0 / m
+    e = expm(aug * ts)
+    return e[:2, :2], e[:2, 2]
+
+
+# state: x_l, v_l, x_f, v_f, x_f(k-1), x_d (held), F_r (held), fwd queue (d), back queue (d)
+_XL, _VL, _XF, _VF, _XFP, _XD, _FR = range(7)
+
+
+def _maps(p: PFLoop) -> tuple[np.ndarray, np.ndarray]:
+    """``(M_packet, M_tick)`` on the loop's state."""
+    n = 7 + 2 * p.d
+    q0, r0 = 7, 7 + p.d  # the queues: q0 (r0) the newest, q0 + d - 1 the oldest
+    mp = np.eye(n)
+    fe = np.zeros(n)  # the force the follower measures now
+    fe[_XF] = p.k_e
+    fe[_VF] = p.b_e
+    xl = np.zeros(n)
+    xl[_XL] = 1.0
+    if p.d == 0:
+        mp[_XD] = xl
+        mp[_FR] = fe
+    else:
+        mp[_XD] = 0.0
+        mp[_XD, q0 + p.d - 1] = 1.0
+        mp[_FR] = 0.0
+        mp[_FR, r0 + p.d - 1] = 1.0
+        for q in (q0, r0):
+            for i in range(q + p.d - 1, q, -1):
+                mp[i] = 0.0
+                mp[i, i - 1] = 1.0
+        mp[q0] = xl
+        mp[r0] = fe
+    phl, gal = _zoh(p.m_l, p.k_h, p.b_h + p.b_l, p.ts)
+    phf, gaf = _zoh(p.m_f, p.k_e, p.b_e + p.b_f, p.ts)
+    mt = np.eye(n)
+    ul = np.zeros(n)
+    ul[_FR] = -1.0
+    uf = np.zeros(n)
+    uf[_XD] = p.kp
+    uf[_XF] = -p.kp - p.kd / p.ts
+    uf[_XFP] = p.kd / p.ts
+    mt[_XL : _VL + 1] = 0.0
+    mt[_XL, _XL], mt[_XL, _VL] = phl[0]
+    mt[_VL, _XL], mt[_VL, _VL] = phl[1]
+    mt[_XL] += gal[0] * ul
+    mt[_VL] += gal[1] * ul
+    mt[_XF : _VF + 1] = 0.0
+    mt[_XF, _XF], mt[_XF, _VF] = phf[0]
+    mt[_VF, _XF], mt[_VF, _VF] = phf[1]
+    mt[_XF] += gaf[0] * uf
+    mt[_VF] += gaf[1] * uf
+    mt[_XFP] = 0.0
+    mt[_XFP, _XF] = 1.0
+    return mp, mt
+
+
+def spectral_radius(p: PFLoop) -> float:
+    """``ρ`` of the map over one packet period: the loop is stable iff it is below 1."""
+    mp, mt = _maps(p)
+    a = np.linalg.matrix_power(mt, p.per) @ mp
+    return float(max(abs(np.linalg.eigvals(a))))
+
+
+def boundary_stiffness(p: PFLoop, hi: float = 1e6, rtol: float = 1e-6) -> float:
+    """The largest remote stiffness ``k_e`` (N/m) below which the loop is stable (bisection;
+    0.0 when it is unstable already on a soft wall, ``hi`` when stable up to it)."""
+    lo = 1.0
+    if spectral_radius(replace(p, k_e=lo)) >= 1.0:
+        return 0.0
+    if spectral_radius(replace(p, k_e=hi)) < 1.0:
+        return hi
+    while hi - lo > rtol * hi:
+        mid = math.sqrt(lo * hi) if hi > 100.0 * lo else 0.5 * (lo + hi)
+        if spectral_radius(replace(p, k_e=mid)) < 1.0:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+def simulate(p: PFLoop, periods: int, x0: float = 1e-3) -> np.ndarray:
+    """Step the loop tick by tick with explicit queues (not the matrices of
+    :func:`spectral_radius`) from the follower displaced ``x0`` (m) into the wall.
+
+    Returns:
+        Per packet period, the norm of the devices' state ``(x_l, v_l·Ts, x_f, v_f·Ts)``.
+    """
+    phl, gal = _zoh(p.m_l, p.k_h, p.b_h + p.b_l, p.ts)
+    phf, gaf = _zoh(p.m_f, p.k_e, p.b_e + p.b_f, p.ts)
+    xl = np.zeros(2)
+    xf = np.array([x0, 0.0])
+    xf_prev = x0
+    x_d = 0.0
+    f_r = 0.0
+    fwd: deque[float] = deque([0.0] * p.d)
+    back: deque[float] = deque([0.0] * p.d)
+    out = np.empty(periods)
+    for k in range(periods * p.per):
+        if k % p.per == 0:
+            fwd.append(float(xl[0]))
+            back.append(p.k_e * float(xf[0]) + p.b_e * float(xf[1]))
+            x_d = fwd.popleft()
+            f_r = back.popleft()
+            j = k // p.per
+            out[j] = math.hypot(xl[0], xl[1] * p.ts, xf[0], xf[1] * p.ts)
+        u_l = -f_r
+        u_f = p.kp * (x_d - xf[0]) - p.kd * (xf[0] - xf_prev) / p.ts
+        xf_prev = float(xf[0])
+        xl = phl @ xl + gal * u_l
+        xf = phf @ xf + gaf * u_f
+    return out

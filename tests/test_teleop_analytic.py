@@ -1,0 +1,59 @@
+"""The 1-DoF P-F teleoperation loop's exact sampled-data model
+(:mod:`haptic_gym.studies.teleop_analytic`): its eigenvalues against an independent
+tick-by-tick simulation, and the boundary's shape over delay.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from haptic_gym.studies.teleop_analytic import (
+    PFLoop,
+    boundary_stiffness,
+    simulate,
+    spectral_radius,
+)
+
+DELAYS_MS = (1, 2, 5, 10, 25, 50)
+
+
+def _growth(p: PFLoop, periods: int) -> float:
+    """Growth per packet period of the simulated state norm over the run's second half."""
+    s = simulate(p, periods)
+    h = periods // 2
+    return math.log(s[-1] / s[h]) / (periods - 1 - h)
+
+
+@pytest.mark.parametrize("delay_ms", [1, 10, 25])
+def test_the_eigenvalues_predict_the_simulation_across_the_boundary(delay_ms) -> None:
+    p = PFLoop().with_delay(delay_ms / 1000.0)
+    kb = boundary_stiffness(p)
+    assert 1e3 < kb < 1e5
+    below, above = replace(p, k_e=0.8 * kb), replace(p, k_e=1.25 * kb)
+    assert spectral_radius(below) < 1.0 < spectral_radius(above)
+    assert _growth(below, 3000) < 0.0 < _growth(above, 3000)
+    # once the growing mode dominates, its rate is log ρ
+    assert _growth(above, 6000) == pytest.approx(math.log(spectral_radius(above)), rel=0.05)
+
+
+def test_the_boundary_falls_with_delay() -> None:
+    """A wall that is stable at one delay goes unstable at a longer one: the boundary
+    stiffness falls monotonically from 1 ms to 50 ms (measured: 12.0, 8.2, 4.8, 3.4, 2.5 and
+    2.3 kN/m), and without delay the loop holds any wall up to 1 MN/m."""
+    p = PFLoop()
+    assert boundary_stiffness(p) == 1e6
+    kb = [boundary_stiffness(p.with_delay(d / 1000.0)) for d in DELAYS_MS]
+    assert all(a > b for a, b in itertools.pairwise(kb)), kb
+    assert kb[0] == pytest.approx(12038, rel=0.01) and kb[-1] == pytest.approx(2309, rel=0.01)
+
+
+def test_delays_round_to_whole_packets() -> None:
+    p = PFLoop()
+    assert p.with_delay(0.0104).d == 10 and p.with_delay(0.0).d == 0
+    assert spectral_radius(replace(p, d=3)) == spectral_radius(p.with_delay(0.003))
+    np.testing.assert_array_equal(simulate(p, 5), simulate(replace(p, d=0), 5))
