@@ -128,6 +128,7 @@ class EpisodeVideo(gym.Wrapper):
         self.frames = 0  #: frames written so far
         self._due = 0  # frames of the current episode written
         self._writer: Any = None
+        self._closed = False
 
     def _write(self, frame: np.ndarray, count: int = 1) -> None:
         if self._writer is None:
@@ -164,7 +165,11 @@ class EpisodeVideo(gym.Wrapper):
         return out
 
     def close(self) -> None:
-        """Finish the file (one frame of the last state if none was due) and close the env."""
+        """Finish the file (one frame of the last state if none was due) and close the env;
+        a second call does nothing (it used to write a new one-frame file over the video)."""
+        if self._closed:
+            return
+        self._closed = True
         try:
             if self._writer is None and self.env.unwrapped.loop.tick > 0:
                 self._write(self.env.render())

@@ -204,3 +204,41 @@ def test_a_small_stress_run_reports_and_resumes(tmp_path, monkeypatch):
     assert [x for x in again_md.splitlines() if x in table] == table
     with pytest.raises(ConfigError, match=r"another request \(differs in budget_s\)"):
         run_stress("tdpa", **{**kw, "budget_s": 1000})
+
+
+def test_stress_video_renders_the_worst_learned_episode(tmp_path):
+    """``--video``: the worst learned episode of the weakest metric, rerun into worst.mp4
+    (here a scripted cell stands in for an operator's, so that no training is needed)."""
+    import importlib.util
+
+    from haptic_gym.validation import EXTRAS, ConfigError
+    from haptic_gym.video import require_gl
+
+    if not all(importlib.util.find_spec(m) is not None for m in EXTRAS["video"]):
+        pytest.skip("the video extra is missing: pip install 'haptic-gym[video]'")
+    try:
+        require_gl()
+    except ConfigError as exc:
+        pytest.skip(f"no OpenGL context: {exc}")
+    from types import SimpleNamespace
+
+    from haptic_gym.studies.stress import report
+    from haptic_gym.studies.stress.evaluate import CellStats
+
+    worst = CellStats("approach-hold/weak-j2/ideal", "approach-hold", 0.2, 0.1, 0.3, 2, 0,
+                      {3: 0.1, 4: 0.3})  # fmt: skip
+    ev = SimpleNamespace(worst_learned={"force_rms_error": worst})
+    plan = SimpleNamespace(target="tdpa")
+    path = report._worst_video(plan, ev, "force_rms_error", tmp_path)
+    assert path == tmp_path / "worst.mp4" and path.stat().st_size > 10_000
+    import imageio.v2 as imageio
+
+    with imageio.get_reader(str(path)) as reader:
+        n = sum(1 for _ in reader)
+        fps = reader.get_meta_data()["fps"]
+    from haptic_gym.scenarios import make_scenario_env
+
+    env, _op = make_scenario_env("tdpa", "approach-hold", device="weak-j2")
+    seconds = env.unwrapped.config.episode_seconds
+    env.close()
+    assert n == int(seconds * fps)  # the whole episode, at the video's frame rate

@@ -304,3 +304,19 @@ def test_video_is_refused_without_opengl(tmp_path, capsys, monkeypatch) -> None:
     monkeypatch.setattr(mujoco, "Renderer", no_gl)
     err = _refused(["run", "--video", str(tmp_path / "a.mp4")], capsys)
     assert "MUJOCO_GL" in err and not os.listdir(tmp_path)
+
+
+@needs_video
+@needs_gl
+def test_closing_a_video_twice_keeps_it(tmp_path) -> None:
+    """``rollout`` closes the env; a caller that closes it again must not write a new
+    one-frame file over the video (found by ``stress --video``)."""
+    from haptic_gym.operators.rollout import rollout
+    from haptic_gym.scenarios import make_scenario_env
+    from haptic_gym.video import EpisodeVideo
+
+    env, op = make_scenario_env("tdpa", "approach-hold", duration=0.2, render_mode="rgb_array")
+    video = EpisodeVideo(env, str(tmp_path / "v.mp4"), fps=50)
+    rollout(video, op, 0, progress=False)
+    video.close()
+    assert _frames(str(tmp_path / "v.mp4")) == (10, (W, H), 50.0)

@@ -64,6 +64,7 @@ def run_stress_cli(args: argparse.Namespace) -> int:
             address=args.address,
             figure=not args.no_figure,
             steps=args.steps,
+            video=args.video,
         )
     except KeyboardInterrupt:
         print(
@@ -146,6 +147,11 @@ def add_stress_parser(sub: argparse._SubParsersAction) -> None:
     )
     s.add_argument("--fresh", action="store_true", help="plan and train again in --out")
     s.add_argument("--no-figure", action="store_true", help="no worst-episode figure")
+    s.add_argument(
+        "--video",
+        action="store_true",
+        help="also render the worst learned episode to <out>/worst.mp4 (the video extra)",
+    )
     s.add_argument("--no-progress", action="store_true", help="no progress bars")
     s.add_argument(
         "--trusted-plugins",

@@ -119,6 +119,27 @@ def _figure(plan: StressPlan, ev: Evaluation, metric: str, out: Path) -> Path | 
     )
 
 
+def _worst_video(plan: StressPlan, ev: Evaluation, metric: str, out: Path) -> Path | None:
+    """The worst learned episode of ``metric``, rerun with the MuJoCo scene rendered into
+    ``<out>/worst.mp4`` (the ``video`` extra and an OpenGL context; checked before the run)."""
+    from haptic_gym.scenarios import make_scenario_env, rollout
+    from haptic_gym.video import EpisodeVideo
+
+    s = ev.worst_learned.get(metric)
+    if s is None or not s.values:
+        return None
+    sign = 1.0 if METRICS[metric][0] == "higher" else -1.0
+    seed = max(s.values, key=lambda k: sign * s.values[k])
+    scen, dev, sens = s.cell.rsplit("/", 2)
+    path = out / "worst.mp4"
+    path.unlink(missing_ok=True)  # EpisodeVideo writes a new file
+    env, op = make_scenario_env(
+        plan.target, scen, device=dev, sensing=sens, render_mode="rgb_array"
+    )
+    rollout(EpisodeVideo(env, str(path)), op, seed, progress=False, label=scen)  # closes it
+    return path
+
+
 def write_report(
     plan: StressPlan,
     trained: Mapping[str, Mapping[str, Any]],
@@ -127,6 +148,7 @@ def write_report(
     wall_s: float,
     figure: bool = True,
     calls: Sequence[Mapping[str, Any]] = (),
+    video: bool = False,
 ) -> dict[str, Path]:
     """Write ``stress.md``, ``stress.html``, ``stress.json`` and ``fig_worst.png``.
 
@@ -139,9 +161,11 @@ def write_report(
         figure: Draw the worst episode's figure (reruns two episodes).
         calls: Every call of this run so far (``wall_s``, ``episodes_run``), this one last:
             a resumed run's report gives the first call's time too.
+        video: Also render the worst learned episode of the weakest metric to
+            ``worst.mp4`` (the ``video`` extra).
 
     Returns:
-        ``{"md", "html", "json", "figure"?}`` paths.
+        ``{"md", "html", "json", "figure"?, "video"?}`` paths.
     """
     out = Path(out)
     weakest = weakest_metric(ev)
@@ -165,6 +189,10 @@ def write_report(
         fig = _figure(plan, ev, weakest, out)
         if fig is not None:
             paths["figure"] = fig
+    if video and weakest is not None:
+        mp4 = _worst_video(plan, ev, weakest, out)
+        if mp4 is not None:
+            paths["video"] = mp4
     ok = {n: t for n, t in trained.items() if "error" not in t}
     bad = {n: t["error"] for n, t in trained.items() if "error" in t}
     cards = [t["card"] for t in ok.values()]
@@ -236,6 +264,9 @@ def write_report(
             lines.append(f"| {head} | " + " | ".join(vals) + " |")
     if "figure" in paths:
         lines += ["", f"![the worst episode]({paths['figure'].name})"]
+    if "video" in paths:
+        lines += ["", f"Video of the worst learned episode: [{paths['video'].name}]"
+                  f"({paths['video'].name})."]  # fmt: skip
     if bad:
         lines += ["", "Operators whose training failed:"] + [f"- {n}: {e}" for n, e in bad.items()]
     lines += [

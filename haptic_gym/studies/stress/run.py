@@ -76,6 +76,7 @@ def run_stress(
     address: str | None = None,
     figure: bool = True,
     steps: int | None = None,
+    video: bool = False,
 ) -> StressResult:
     """Stress-test one PC with learned operators within a wall-clock budget.
 
@@ -98,6 +99,8 @@ def run_stress(
         backend: ``"local"`` or ``"ray"`` for the evaluation.
         address: Ray cluster address.
         figure: Draw the worst episode's figure.
+        video: Render the worst learned episode to ``<out>/worst.mp4`` (the ``video`` extra
+            and an OpenGL context, checked before any work).
         steps: Env steps per operator (whole PPO rollouts of 2048), instead of what the
             budget pays: the same population on any machine (the budget must pay it).
 
@@ -124,6 +127,10 @@ def run_stress(
             raise ConfigError(str(exc)) from None
     if sensing not in PRESETS:
         raise ConfigError(f"unknown sensing preset {sensing!r}; presets: {', '.join(PRESETS)}")
+    if video:  # before any work: the extra, then an OpenGL context
+        from haptic_gym.video import require_video
+
+        require_video("stress --video")
     emphases = list(EMPHASES) if emphases is None else list(emphases)
     jobs = (os.cpu_count() or 1) if jobs is None else int(jobs)
     if jobs < 1:
@@ -202,5 +209,5 @@ def run_stress(
     saved = json.loads(plan_path.read_text(encoding="utf-8"))
     calls = [*saved.get("calls", []), {"wall_s": round(wall, 1), "episodes_run": ev.n_run}]
     plan_path.write_text(json.dumps({**saved, "calls": calls}, indent=2) + "\n", encoding="utf-8")
-    paths = write_report(plan, trained, ev, out, wall, figure=figure, calls=calls)
+    paths = write_report(plan, trained, ev, out, wall, figure=figure, calls=calls, video=video)
     return StressResult(plan, trained, ev, paths, time.time() - t0, resumed)
