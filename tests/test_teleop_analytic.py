@@ -15,6 +15,7 @@ import pytest
 from haptic_gym.studies.teleop_analytic import (
     PFLoop,
     boundary_stiffness,
+    mujoco_pair,
     simulate,
     spectral_radius,
 )
@@ -57,3 +58,20 @@ def test_delays_round_to_whole_packets() -> None:
     assert p.with_delay(0.0104).d == 10 and p.with_delay(0.0).d == 0
     assert spectral_radius(replace(p, d=3)) == spectral_radius(p.with_delay(0.003))
     np.testing.assert_array_equal(simulate(p, 5), simulate(replace(p, d=0), 5))
+
+
+@pytest.mark.parametrize("delay_ms", [0, 10])
+@pytest.mark.parametrize("factor", [0.8, 1.25])
+def test_the_mujoco_pair_is_the_model(delay_ms, factor) -> None:
+    """The loop in the simulator (two MuJoCo sliders on the compiled tick, the packets from
+    Python) against the model's own stepping: the same trajectory to 2e-5 for 400 packet
+    periods, on both sides of the boundary. The gap is MuJoCo's RK4 against the exact
+    discretization: measured 3e-8 at 10 ms (walls of 2.7 and 4.2 kN/m), 5e-6 without delay
+    (16 and 25 kN/m, where ω·Ts is larger)."""
+    p = PFLoop().with_delay(delay_ms / 1000.0)
+    kb = boundary_stiffness(p) if delay_ms else 20000.0
+    q = replace(p, k_e=factor * kb)
+    want, got = simulate(q, 400), mujoco_pair(q, 400)
+    np.testing.assert_allclose(got, want, rtol=2e-5, atol=1e-12)
+    if delay_ms:  # and so it decays or grows as the eigenvalues say
+        assert (got[-1] < got[200]) == (spectral_radius(q) < 1.0) == (factor < 1.0)

@@ -213,6 +213,8 @@ class HapticLoop:
         w = self.wall
         cfg[L.C_ZW], cfg[L.C_KW], cfg[L.C_BW] = w.height, w.stiffness, w.signed_damping
         cfg[L.C_UNI] = 1.0 if w.unilateral else 0.0
+        cfg[L.C_COUPLED] = 0.0
+        cfg[L.C_FEXT] = 0.0
         lims = self.actuators.limits
         for j in range(3):
             cfg[L.C_LIM + j] = lims[j]
@@ -377,6 +379,31 @@ class HapticLoop:
             vx = vy = 0.0
         self.cfg[L.C_TV : L.C_TV + 3] = (vx, vy, vz)
         self.cfg[L.C_MOVING] = 1.0 if (vx != 0.0 or vy != 0.0 or vz != 0.0) else 0.0
+
+    def couple(self, position: float, force: float = 0.0) -> None:
+        """Make the wall a bilateral coupling, for teleoperation, until :meth:`configure`.
+
+        Every tick then renders ``f_z = K (position − z) − B ż + force`` along ``+z`` (N), with
+        ``K`` and ``B`` the wall's stiffness and signed damping, whether or not the handle is
+        below a surface, and every tick counts as in contact. A leader that renders a received
+        force has ``K = B = 0``; a follower's position controller is ``(K, B) = (k_p, k_d)``
+        on the received position. Call it once per packet; it only writes two numbers.
+
+        Args:
+            position: The coupling's target height (m, base frame).
+            force: A force added along ``+z`` (N).
+
+        Raises:
+            ValueError: for a value that is not finite.
+        """
+        if not (math.isfinite(position) and math.isfinite(force)):
+            raise ValueError(
+                f"couple() needs finite numbers, got position={position!r}, force={force!r}"
+            )
+        cfg = self.cfg
+        cfg[L.C_COUPLED] = 1.0
+        cfg[L.C_ZW] = position
+        cfg[L.C_FEXT] = force
 
     def set_target(self, target: tuple[float, float, float]) -> None:
         """Jump the hand target to ``target`` (m)."""

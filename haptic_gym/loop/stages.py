@@ -296,7 +296,8 @@ def sense(cfg, st, tk, qpos, idx, hist, lsq_c, io, acc):
         b1 = r[13]
         b2 = r[14]
     pen = cfg[L.C_ZW] - z
-    contact = pen > 0.0
+    coupled = cfg[L.C_COUPLED] != 0.0
+    contact = pen > 0.0 or coupled
     if cart or tracing or contact:
         iv = _inv3(a00, a01, a02, a10, a11, a12, a20, a21, a22)
         for k in range(9):
@@ -317,7 +318,9 @@ def sense(cfg, st, tk, qpos, idx, hist, lsq_c, io, acc):
         if pen > acc[L.A_MAXPEN]:
             acc[L.A_MAXPEN] = pen
         fz = cfg[L.C_KW] * pen - cfg[L.C_BW] * zd
-        if cfg[L.C_UNI] != 0.0 and fz < 0.0:
+        if coupled:  # teleoperation: a coupling to a received position, plus a received force
+            fz += cfg[L.C_FEXT]
+        elif cfg[L.C_UNI] != 0.0 and fz < 0.0:
             fz = 0.0
     # 5./6. port mapping and feasible reference
     if fz != 0.0:

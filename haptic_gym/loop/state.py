@@ -51,7 +51,9 @@ C_PCLIM = 52  # 3 the PC's per-axis limits in the joint port (the slider's inert
 C_ACT = 55  # 3 1.0: the axis has a motor (a command on an inert axis is not applied)
 C_MASS = 58  # the slider's moving mass (kg): its damper inertia
 C_TRACING = 59  # 1.0: this run records the trace
-CFG_SIZE = 60
+C_COUPLED = 60  # 1.0: the wall is a bilateral coupling acting on every tick (HapticLoop.couple)
+C_FEXT = 61  # a force added to the coupling's (N along +z): a received force to render
+CFG_SIZE = 62
 
 # ---------------------------------------------------------------- st: carried state
 S_P = 0  # 3 true joint positions of the last read (rad, or m)

@@ -19,6 +19,13 @@ matrix), the queues are extra states, and the map over one packet period is
 boundary says when the follower, pressed on the wall, starts to oscillate with growing
 amplitude (before it would lose contact). :func:`simulate` steps the same loop with explicit
 queues, an independent path the tests hold the eigenvalues to.
+
+:func:`mujoco_pair` runs the loop in the simulator: two MuJoCo sliders, each in its own
+:class:`~haptic_gym.loop.HapticLoop` on the compiled tick (ideal sensing, RK4), the coupling
+as :meth:`~haptic_gym.loop.HapticLoop.couple` (the leader renders the received force; the
+follower's wall stage is its PD on the received position), the operator's hand and the remote
+wall as each slide's spring–damper (MuJoCo integrates them continuously), and the packets
+exchanged from Python every ``per`` ticks. It is what the model must match.
 """
 
 from __future__ import annotations
@@ -32,7 +39,7 @@ import numpy as np
 from haptic_gym.device.slider import SLIDER_DAMPING, SLIDER_MASS
 from haptic_gym.loop import TS
 
-__all__ = ["PFLoop", "boundary_stiffness", "simulate", "spectral_radius"]
+__all__ = ["PFLoop", "boundary_stiffness", "mujoco_pair", "simulate", "spectral_radius"]
 
 
 @dataclass(frozen=True)
@@ -191,4 +198,64 @@ def simulate(p: PFLoop, periods: int, x0: float = 1e-3) -> np.ndarray:
         xf_prev = float(xf[0])
         xl = phl @ xl + gal * u_l
         xf = phf @ xf + gaf * u_f
+    return out
+
+
+def mujoco_pair(p: PFLoop, periods: int, x0: float = 1e-3, substeps: int = 1) -> np.ndarray:
+    """The loop in MuJoCo, from the follower displaced ``x0`` (m): as :func:`simulate`.
+
+    Args:
+        p: The loop.
+        periods: Packet periods to run.
+        x0: The follower's initial displacement into the wall (m).
+        substeps: MuJoCo steps per tick (RK4).
+
+    Returns:
+        Per packet period, the norm of ``(x_l, v_l·Ts, x_f, v_f·Ts)`` (slide positions from
+        their rest, velocities from MuJoCo), ``nan`` from a divergence on.
+    """
+    from haptic_gym.device.actuators import Actuators
+    from haptic_gym.device.slider import SliderDevice
+    from haptic_gym.loop import HapticLoop
+    from haptic_gym.passivity import make_controller
+    from haptic_gym.studies.analytic import NO_LIMIT
+    from haptic_gym.world.hand import HandImpedance
+    from haptic_gym.world.wall import Wall
+
+    def side(mass: float, b: float, spring: HandImpedance, k: float, bk: float) -> HapticLoop:
+        dev = SliderDevice(mass=mass, damping=b)
+        dev.set_gravity_balanced(True)
+        return HapticLoop(
+            make_controller("none", ts=p.ts),
+            device=dev,
+            wall=Wall(height=dev.home[2], stiffness=k, damping=bk, unilateral=False),
+            hand=spring,
+            actuators=Actuators(NO_LIMIT),
+            substeps=substeps,
+            sensing={"delay_ticks": 0},
+        )
+
+    # the leader: the operator's hand to a still target, rendering -F_r; the follower: the
+    # remote wall as its slide's spring-damper (rest at home), its PD as the coupling
+    lead = side(p.m_l, p.b_l, HandImpedance(0.0, p.k_h, p.b_h), 0.0, 0.0)
+    fol = side(p.m_f, p.b_f, HandImpedance(0.0, p.k_e, p.b_e), p.kp, p.kd)
+    z0 = lead.device.home[2]
+    lead.reset(position=(0.0, 0.0, z0), target=(0.0, 0.0, z0))
+    fol.reset(position=(0.0, 0.0, z0 + x0), target=(0.0, 0.0, z0))
+    dl, df = lead.device, fol.device
+    fwd: deque[float] = deque([0.0] * p.d)
+    back: deque[float] = deque([0.0] * p.d)
+    out = np.full(periods, np.nan)
+    for j in range(periods):
+        xl, vl = float(dl.data.qpos[dl.qadr]), float(dl.data.qvel[dl.dadr])
+        xf, vf = float(df.data.qpos[df.qadr]), float(df.data.qvel[df.dadr])
+        out[j] = math.hypot(xl, vl * p.ts, xf, vf * p.ts)
+        fwd.append(xl)
+        back.append(p.k_e * xf + p.b_e * vf)  # the force the follower applies to the wall
+        lead.couple(z0, -back.popleft())
+        fol.couple(z0 + fwd.popleft())
+        lead.run(p.per)
+        fol.run(p.per)
+        if lead.diverged or fol.diverged:
+            break
     return out
