@@ -75,3 +75,23 @@ def test_the_mujoco_pair_is_the_model(delay_ms, factor) -> None:
     np.testing.assert_allclose(got, want, rtol=2e-5, atol=1e-12)
     if delay_ms:  # and so it decays or grows as the eigenvalues say
         assert (got[-1] < got[200]) == (spectral_radius(q) < 1.0) == (factor < 1.0)
+
+
+@pytest.mark.parametrize("factor", [1.25, 3.0])
+def test_tdpa_on_both_sides_holds_the_pair_past_the_boundary(factor) -> None:
+    """10 ms each way, the wall 1.25x and 3x past the boundary, the slider's 30 N motors:
+    without a PC the pair oscillates into its limit cycle at the motors' saturation; with
+    TDPA on both sides' port force, each acting on its side of the two-port (the packets
+    carry the senders' input energies), it settles, in both observer forms; the power form's
+    observed energy never goes below zero (measured: final norm 3e-5 and 5e-10 m against a
+    1 mm start in the power form, 4e-5 and 1.5e-5 in the displacement form)."""
+    p = PFLoop().with_delay(0.010)
+    q = replace(p, k_e=factor * boundary_stiffness(p))
+    none = mujoco_pair(q, 1000, limit=30.0)
+    assert none[-1] > 5e-3  # 1 mm grew to a saturated oscillation
+    for observer in ("power", "displacement"):
+        energies: list = []
+        held = mujoco_pair(q, 1000, pc="tdpa", observer=observer, energies=energies, limit=30.0)
+        assert np.all(np.isfinite(held)) and held[-1] < 1e-4, observer
+        if observer == "power":
+            assert min(min(e) for e in energies) >= -1e-12

@@ -53,8 +53,10 @@ def test_a_looped_back_two_port_is_the_one_port_observer() -> None:
                 # are compared open loop (in closed loop a rounding difference in W moves the
                 # next command, and the PC's feedback grows it)
                 held = np.clip(f + rng.normal(size=3) * 0.1, -m, m)
-                # the peer is this side: its input so far, this tick's included
-                w = TS * float(held @ v) if observer == "displacement" else TS * float(f @ v)
+                # the peer is this side: its input so far, this tick's included (the two-port's
+                # port work: the last reference's in the displacement form)
+                r = tp[K.TP_REF : K.TP_REF + 3]
+                w = TS * float(r @ v) if observer == "displacement" else TS * float(f @ v)
                 tp[K.TP_PEER] = tp[K.TP_IN] + (-w if w < 0.0 else 0.0)
                 K.two_port_step(pc_id, params, tp, f, v, m, v, held, o1)
                 K.pc_step(pc_id, params, one, f, v, m, v, held, o2)
@@ -103,16 +105,21 @@ def test_with_tdpa_on_both_sides_the_two_port_stays_passive(forward, back, obser
             held = state[1:4].copy()
             K.two_port_step(pc_id, params, state, f[s], v[s], m, v[s], held, out)
             now = np.array([state[K.TP_IN], state[K.TP_OUT], state[K.TP_PC], state[K.TP_PEER]])
-            assert np.all(now >= last[s]), "a cumulative energy went down"
+            # E_in, E_out and what the peer delivered only grow; so does E_PC in the power
+            # form (the dissipations commanded); in the displacement form E_PC is the energy
+            # the PC actually took, which a damping held over a reversing motion gives back
+            grow = now >= last[s]
+            assert grow[0] and grow[1] and grow[3], "a cumulative energy went down"
+            assert grow[2] or observer == "displacement"
             last[s] = now
             if observer == "power":  # the PC pays the demand it sees, booked at once
                 assert state[K.TP_W] >= -1e-12 * max(1.0, now.max())
             else:
-                # the displacement form books W = E_in^peer - E_out from the work done; the
-                # PC's answer shows in the next tick's work, so W itself may dip (by how much
-                # depends on how the motion changes within a tick: no bound is claimed), but
-                # the PC acts on every deficit it can act on
-                assert state[K.TP_W] == state[K.TP_PEER] - state[K.TP_OUT]
+                # the displacement form measures the PC's dissipation a tick later, so W may
+                # dip (by how much depends on how the motion changes within a tick: no bound
+                # is claimed); the books, and the PC acting on every deficit it can act on
+                w = state[K.TP_PEER] - state[K.TP_OUT] + state[K.TP_PC]
+                assert state[K.TP_W] == pytest.approx(w, rel=0.0, abs=1e-15 * max(1.0, now.max()))
                 if out[3] < 0.0 and float(v[s] @ v[s]) > 1e-20:
                     assert out[4] > 0.0
     # the channels delivered energy both ways (the test is not vacuous)
@@ -136,7 +143,7 @@ def test_compiled_and_interpreted_two_port_agree() -> None:
 
 def test_bad_input_leaves_the_two_port_unchanged() -> None:
     pc_id, params, state = _side("tdpa", "power")
-    state[:] = [0.1, 1.0, 2.0, 3.0, 0.5, 0.2, 0.0, 0.3]
+    state[:] = [0.1, 1.0, 2.0, 3.0, 0.5, 0.2, 0.0, 0.3, 1.0, 2.0, 3.0]
     before = state.copy()
     out = np.zeros(K.OUT_SIZE)
     nan = np.array([np.nan, 0.0, 0.0])

@@ -469,9 +469,17 @@ class HapticLoop:
             kernels.read_state(pc, cached[1][2])
         return self._kspec[1]
 
-    def run(self, n: int) -> RunStats:
-        """Run ``n`` ticks (stops early on divergence) and return what they did."""
-        from haptic_gym.loop.tick import run_compiled, run_driven
+    def run(self, n: int, two_port: np.ndarray | None = None) -> RunStats:
+        """Run ``n`` ticks (stops early on divergence) and return what they did.
+
+        Args:
+            n: Ticks.
+            two_port: A teleoperation side's state
+                (:func:`~haptic_gym.passivity.kernels.two_port_step`): the loop's built-in PC
+                then acts on the two-port's observed energy instead of its own observer's
+                (:func:`~haptic_gym.loop.tick.run_two_port`; the PC object is not updated).
+        """
+        from haptic_gym.loop.tick import run_compiled, run_driven, run_two_port
 
         if self.diverged or n <= 0:
             self.last_stats = RunStats(0, 0, 0, 0.0, 0, 0.0, 0, -math.inf)
@@ -481,7 +489,9 @@ class HapticLoop:
         self.st[L.S_TN] = tb.n
         self.acc[L.A_OVERFLOW] = 1.0 if tb.overflow else 0.0
         self.cfg[L.C_TRACING] = 0.0 if tb.buf is None else 1.0
-        if compiled:
+        if two_port is not None:
+            stats, diverged = run_two_port(self, n, two_port)
+        elif compiled:
             spec = self._kernel_spec()
             stats, diverged = run_compiled(self, n, spec)
         else:

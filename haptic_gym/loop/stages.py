@@ -51,6 +51,7 @@ __all__ = [
     "refresh_stale_cache",
     "run_ticks",
     "sense",
+    "two_port_ticks",
 ]
 
 _P_PULL = _pck.P_PULL
@@ -689,6 +690,21 @@ def plugin_ticks(fn, owner: str = ""):
     ticks = _pck.rebind(run_ticks, _pc_step=_pck.plugin_step(fn, owner))
     _PLUGIN_TICKS[id(fn)] = (fn, ticks)
     return ticks
+
+
+#: The two-port tick, made on first use (:func:`two_port_ticks`).
+_TWO_PORT: list = []
+
+
+def two_port_ticks():
+    """:func:`run_ticks` compiled again with
+    :func:`~haptic_gym.passivity.kernels.two_port_step` in place of ``pc_step``: each tick's PC
+    acts on one side of a teleoperation two-port (its state the caller's
+    :data:`~haptic_gym.passivity.kernels.TP_STATE_SIZE` array). The same source and arguments,
+    compiled once per process (not cached on disk)."""
+    if not _TWO_PORT:
+        _TWO_PORT.append(_pck.rebind(run_ticks, _pc_step=_pck.two_port_step))
+    return _TWO_PORT[0]
 
 
 #: The files whose code the stages compile in besides this one.

@@ -42,6 +42,7 @@ __all__ = [
     "port_inertia",
     "run_compiled",
     "run_driven",
+    "run_two_port",
     "sensing_constants",
 ]
 
@@ -228,14 +229,8 @@ def run_compiled(
 
     pc = loop.pc
     pc_id, pc_params, pc_state = spec
-    dev = loop.device
     acc = loop.acc
-    args = (
-        n, loop.mj_step, loop.m_addr, loop.d_addr, dev.data.qpos, dev.data.ctrl,
-        dev.model.qpos_spring, loop.idx, loop.cfg, loop.st, loop.tk, loop.io, loop.hist,
-        loop.lsq_c, loop.pend, loop.trace_buffer.buf_or_empty, acc, pc_id, pc_params,
-        pc_state, loop.out,
-    )  # fmt: skip
+    args = _tick_args(loop, n, pc_id, pc_params, pc_state)
     if pc_id >= 0:
         stages.run_ticks(*args)
     else:  # a plug-in's compiled decision: the same ticks compiled again around it
@@ -274,6 +269,53 @@ def run_compiled(
         except ValueError as exc:
             raise ValueError(str(exc)) from None
     return _stats(acc, loop.ts), _reason(loop, code)
+
+
+def _tick_args(loop: Any, n: int, pc_id: int, params: np.ndarray, state: np.ndarray) -> tuple:
+    """The compiled ticks' arguments for ``n`` ticks of ``loop`` with this PC kernel."""
+    dev = loop.device
+    return (
+        n, loop.mj_step, loop.m_addr, loop.d_addr, dev.data.qpos, dev.data.ctrl,
+        dev.model.qpos_spring, loop.idx, loop.cfg, loop.st, loop.tk, loop.io, loop.hist,
+        loop.lsq_c, loop.pend, loop.trace_buffer.buf_or_empty, loop.acc, pc_id, params, state,
+        loop.out,
+    )  # fmt: skip
+
+
+def run_two_port(loop: Any, n: int, state: np.ndarray) -> tuple[RunStats, str]:
+    """Run ``n`` ticks of ``loop`` with its built-in PC as one side of a teleoperation
+    two-port, in one compiled call (:func:`~haptic_gym.loop.stages.two_port_ticks`).
+
+    Args:
+        loop: The loop; its PC must be a built-in (its compiled decision acts on the
+            two-port's observed energy).
+        n: Ticks.
+        state: float64[:data:`~haptic_gym.passivity.kernels.TP_STATE_SIZE`], the side's
+            state (:func:`~haptic_gym.passivity.kernels.two_port_step`), the caller's: it
+            writes the peer's energy before the run and reads its own after. The PC object
+            is not updated.
+
+    Returns:
+        The run's :class:`RunStats` and the divergence reason (``""`` when none).
+
+    Raises:
+        ValueError: for a PC without a built-in kernel or a state of another shape.
+    """
+    from haptic_gym.passivity import kernels
+
+    spec = loop._kernel_spec()
+    if spec is None or spec[0] < 0:
+        raise ValueError(
+            f"a two-port side needs a built-in PC, got {_name(loop.pc)!r} (no built-in kernel)"
+        )
+    if state.shape != (kernels.TP_STATE_SIZE,) or state.dtype != np.float64:
+        raise ValueError(
+            f"state must be float64 of shape ({kernels.TP_STATE_SIZE},), got {state.dtype} "
+            f"{state.shape}"
+        )
+    stages.two_port_ticks()(*_tick_args(loop, n, spec[0], spec[1], state))
+    code = int(loop.acc[L.A_DIVERGED])
+    return _stats(loop.acc, loop.ts), _reason(loop, code)
 
 
 def run_driven(loop: Any, n: int) -> tuple[RunStats, str]:

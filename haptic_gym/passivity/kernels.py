@@ -1125,10 +1125,10 @@ def pc_run_geometry(pc_id, params, state, f_ref, v, f_max, geom, outs):
 # same PC decision (_k3) on W. Same arguments as pc_step, with a longer state.
 
 #: ``state`` layout of :func:`two_port_step`: ``[W (J), f_held (3), E_in (J), E_out (J),
-#: E_PC (J), E_in^peer (J)]``. ``E_in^peer`` is the caller's to write: the largest cumulative
-#: input energy the channel has delivered from the other side.
-TP_W, TP_HELD, TP_IN, TP_OUT, TP_PC, TP_PEER = 0, 1, 4, 5, 6, 7
-TP_STATE_SIZE = 8
+#: E_PC (J), E_in^peer (J), f_ref of the last tick (3)]``. ``E_in^peer`` is the caller's to
+#: write: the largest cumulative input energy the channel has delivered from the other side.
+TP_W, TP_HELD, TP_IN, TP_OUT, TP_PC, TP_PEER, TP_REF = 0, 1, 4, 5, 6, 7, 8
+TP_STATE_SIZE = 11
 
 
 @_njit
@@ -1136,16 +1136,21 @@ def _two_port_core(
     pc_id, ts, power, dx_from_v, cap, drain, geo, state, f0, f1, f2, v0, v1, v2, m0, m1, m2, dx,
     held, old,
 ):  # fmt: skip
-    """One two-port tick on scalars; returns ``(status, new state (8), new out (7))``."""
+    """One two-port tick on scalars; returns ``(status, new state (11), new out (7))``."""
     d0, d1, d2 = dx
     h0, h1, h2 = held
-    w = _observe(power, dx_from_v, ts, f0, f1, f2, v0, v1, v2, d0, d1, d2, h0, h1, h2)
-    if not _finite_inputs(f0 + f1 + f2 + v0 + v1 + v2 + w + state[7], m0, m1, m2):
+    r0, r1, r2 = state[8], state[9], state[10]
+    # the work at the two-port's port: its own force (the reference, before the PC) on the
+    # motion; w > 0: energy left the two-port towards this side's device
+    w = _observe(power, dx_from_v, ts, f0, f1, f2, v0, v1, v2, d0, d1, d2, r0, r1, r2)
+    if not _finite_inputs(f0 + f1 + f2 + v0 + v1 + v2 + w + state[7] + h0 + h1 + h2, m0, m1, m2):
         return BAD_INPUT, state, old
-    # w > 0: the device did work on its side's operator or environment (energy left the port)
     e_in = state[4] - w if w < 0.0 else state[4]
     e_out = state[5] + w if w > 0.0 else state[5]
     e_pc = state[6]
+    if not power:  # what the PC (and the actuators) took between the two-port and the device,
+        # measured: the reference's work minus the force actually held
+        e_pc += w - _observe(False, dx_from_v, ts, f0, f1, f2, v0, v1, v2, d0, d1, d2, h0, h1, h2)
     e = state[7] - e_out + e_pc
     ea = e
     if drain > 0.0:  # the horizon's demand, as _step_core
@@ -1160,7 +1165,7 @@ def _two_port_core(
     e_after = state[7] - e_out + e_pc
     return (
         OK,
-        (e_after, c0, c1, c2, e_in, e_out, e_pc, state[7]),
+        (e_after, c0, c1, c2, e_in, e_out, e_pc, state[7], f0, f1, f2),
         (c0, c1, c2, e, diss, a, ao),
     )
 
@@ -1169,13 +1174,17 @@ def _two_port_core(
 def two_port_step(pc_id, params, state, f_ref, v, f_max, dx, f_held, out):
     """One tick of one side of a two-port: book the port's work, observe, then the PC.
 
-    The work of this tick ``w`` (the displacement form ``f_held·dx``, or ``Ts·f_ref·v``; J,
-    ``> 0`` when the device did work on what it touches) goes to ``E_out`` when positive and to
-    ``E_in`` when negative. The observed energy is ``W = E_in^peer − E_out + E_PC``: what the
-    other side put in (as the channel delivered it) minus what left here, plus what this side's
-    PC dissipated (booked when commanded in the power form; in the displacement form the
-    measured work already holds it). The PC acts on ``W`` as :func:`pc_step` acts on its
-    one-port energy.
+    The two-port's port is on the reference's side of the PC: its work this tick ``w`` (the
+    displacement form ``f_ref(k−1)·dx``, or ``Ts·f_ref·v``; J, ``> 0`` when energy left towards
+    this side's device) goes to ``E_out`` when positive and to ``E_in`` when negative, and
+    ``E_in`` is what the other side may be sent. The observed energy is
+    ``W = E_in^peer − E_out + E_PC``: what the other side put in (as the channel delivered it)
+    minus what left here, plus what this side's PC took between the two-port and the device:
+    booked when commanded in the power form; in the displacement form measured,
+    ``(f_ref(k−1) − f_held)·dx`` (saturation and delay included). Booking the device's own work
+    instead would send the PC's dissipation to the peer as energy it may spend: in the 1-DoF
+    teleoperation pair that made TDPA drive the loop unstable. The PC acts on ``W`` as
+    :func:`pc_step` acts on its one-port energy.
 
     Args:
         pc_id, params, f_ref, v, f_max, dx, f_held, out: As :func:`pc_step`; ``out[3]`` is
@@ -1194,7 +1203,19 @@ def two_port_step(pc_id, params, state, f_ref, v, f_max, dx, f_held, out):
         params[2],
         params[14],
         _geo(params, P_PULL),
-        (state[0], state[1], state[2], state[3], state[4], state[5], state[6], state[7]),
+        (
+            state[0],
+            state[1],
+            state[2],
+            state[3],
+            state[4],
+            state[5],
+            state[6],
+            state[7],
+            state[8],
+            state[9],
+            state[10],
+        ),
         f_ref[0],
         f_ref[1],
         f_ref[2],
@@ -1216,6 +1237,9 @@ def two_port_step(pc_id, params, state, f_ref, v, f_max, dx, f_held, out):
     state[5] = st[5]
     state[6] = st[6]
     state[7] = st[7]
+    state[8] = st[8]
+    state[9] = st[9]
+    state[10] = st[10]
     out[0] = o[0]
     out[1] = o[1]
     out[2] = o[2]

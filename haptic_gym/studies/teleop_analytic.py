@@ -201,7 +201,16 @@ def simulate(p: PFLoop, periods: int, x0: float = 1e-3) -> np.ndarray:
     return out
 
 
-def mujoco_pair(p: PFLoop, periods: int, x0: float = 1e-3, substeps: int = 1) -> np.ndarray:
+def mujoco_pair(
+    p: PFLoop,
+    periods: int,
+    x0: float = 1e-3,
+    substeps: int = 1,
+    pc: str | None = None,
+    observer: str = "displacement",
+    energies: list | None = None,
+    limit: float | None = None,
+) -> np.ndarray:
     """The loop in MuJoCo, from the follower displaced ``x0`` (m): as :func:`simulate`.
 
     Args:
@@ -209,6 +218,12 @@ def mujoco_pair(p: PFLoop, periods: int, x0: float = 1e-3, substeps: int = 1) ->
         periods: Packet periods to run.
         x0: The follower's initial displacement into the wall (m).
         substeps: MuJoCo steps per tick (RK4).
+        pc: A built-in PC on each side's port force, acting on that side of the two-port
+            (:func:`~haptic_gym.passivity.kernels.two_port_step`; each packet also carries
+            its sender's cumulative input energy); ``None``: no PC.
+        observer: The PCs' observer form.
+        energies: When a list, gets ``(W_leader, W_follower)`` (J) after each period.
+        limit: Each motor's force limit (N); ``None``: none (1 MN, the analytic checks').
 
     Returns:
         Per packet period, the norm of ``(x_l, v_l·Ts, x_f, v_f·Ts)`` (slide positions from
@@ -230,7 +245,7 @@ def mujoco_pair(p: PFLoop, periods: int, x0: float = 1e-3, substeps: int = 1) ->
             device=dev,
             wall=Wall(height=dev.home[2], stiffness=k, damping=bk, unilateral=False),
             hand=spring,
-            actuators=Actuators(NO_LIMIT),
+            actuators=Actuators(NO_LIMIT if limit is None else limit),
             substeps=substeps,
             sensing={"delay_ticks": 0},
         )
@@ -239,6 +254,15 @@ def mujoco_pair(p: PFLoop, periods: int, x0: float = 1e-3, substeps: int = 1) ->
     # remote wall as its slide's spring-damper (rest at home), its PD as the coupling
     lead = side(p.m_l, p.b_l, HandImpedance(0.0, p.k_h, p.b_h), 0.0, 0.0)
     fol = side(p.m_f, p.b_f, HandImpedance(0.0, p.k_e, p.b_e), p.kp, p.kd)
+    tp_l = tp_f = None
+    if pc is not None:
+        from haptic_gym.passivity import kernels
+
+        for lp in (lead, fol):
+            lp.set_controller(make_controller(pc, ts=p.ts, observer=observer))
+        tp_l, tp_f = np.zeros(kernels.TP_STATE_SIZE), np.zeros(kernels.TP_STATE_SIZE)
+        e_fwd: deque[float] = deque([0.0] * p.d)
+        e_back: deque[float] = deque([0.0] * p.d)
     z0 = lead.device.home[2]
     lead.reset(position=(0.0, 0.0, z0), target=(0.0, 0.0, z0))
     fol.reset(position=(0.0, 0.0, z0 + x0), target=(0.0, 0.0, z0))
@@ -254,8 +278,18 @@ def mujoco_pair(p: PFLoop, periods: int, x0: float = 1e-3, substeps: int = 1) ->
         back.append(p.k_e * xf + p.b_e * vf)  # the force the follower applies to the wall
         lead.couple(z0, -back.popleft())
         fol.couple(z0 + fwd.popleft())
-        lead.run(p.per)
-        fol.run(p.per)
+        if tp_l is not None:
+            from haptic_gym.passivity.kernels import TP_IN, TP_PEER, TP_W
+
+            e_fwd.append(float(tp_l[TP_IN]))
+            e_back.append(float(tp_f[TP_IN]))
+            # the largest cumulative energy seen: in order and lossless, the newest
+            tp_l[TP_PEER] = max(tp_l[TP_PEER], e_back.popleft())
+            tp_f[TP_PEER] = max(tp_f[TP_PEER], e_fwd.popleft())
+        lead.run(p.per, two_port=tp_l)
+        fol.run(p.per, two_port=tp_f)
+        if energies is not None and tp_l is not None:
+            energies.append((float(tp_l[TP_W]), float(tp_f[TP_W])))
         if lead.diverged or fol.diverged:
             break
     return out
