@@ -7,7 +7,8 @@ each side's cumulative energies are monotone, and with the PCs on the two-port's
 energy does not go below zero. That holds by construction in the power form, where the PC's
 dissipation is booked when commanded. In the displacement form the PC's answer shows in the
 next tick's measured work, so ``W`` may dip within a tick; there the test checks the books
-(``W = E_in^peer - E_out``) and that the PC acts on every deficit.
+(``W = E_in^peer - E_out + E_PC``) and that the PC acts on every deficit. Which side of the PC
+the port work is booked on is pinned by its own test.
 """
 
 from __future__ import annotations
@@ -152,3 +153,26 @@ def test_bad_input_leaves_the_two_port_unchanged() -> None:
     np.testing.assert_array_equal(state, before)
     state[K.TP_PEER] = np.inf  # a corrupt packet: refused the same way
     assert K.two_port_step(pc_id, params, state, z, z, np.ones(3), z, z, out) == K.BAD_INPUT
+
+
+def test_the_port_is_booked_on_the_references_side_of_the_pc() -> None:
+    """The two-port's port is between the two-port and the PC: its work is the last
+    reference's, ``f_ref(k-1)·dx``, and what the PC (with the actuators) took is measured as
+    ``(f_ref(k-1) - f_held)·dx``. Booking the device's own work ``f_held·dx`` instead would
+    send the PC's dissipation to the peer as input energy (the first version did; TDPA then
+    drove the MuJoCo pair unstable)."""
+    pc_id, params, state = _side("tdpa", "displacement")
+    params = params.copy()
+    params[K.P_DX_FROM_V] = 0.0  # the measured displacement
+    r = np.array([2.0, 0.0, 0.0])  # the last tick's reference
+    state[K.TP_REF : K.TP_REF + 3] = r
+    h = np.array([-1.0, 0.0, 0.0])  # the force held: the PC damped (and reversed) it
+    dx = np.array([-1e-4, 0.0, 0.0])  # moving against the reference
+    out = np.zeros(K.OUT_SIZE)
+    f, v = np.array([1.5, 0.0, 0.0]), np.array([-0.5, 0.0, 0.0])
+    K.two_port_step(pc_id, params, state, f, v, np.full(3, 10.0), dx, h, out)
+    w = float(r @ dx)  # -2e-4 J: energy entered the two-port at this port
+    assert state[K.TP_IN] == pytest.approx(-w) and state[K.TP_OUT] == 0.0
+    assert state[K.TP_PC] == pytest.approx(float((r - h) @ dx))  # -3e-4: the held force did
+    # more work on the motion than the reference: negative, measured, not sent to the peer
+    np.testing.assert_array_equal(state[K.TP_REF : K.TP_REF + 3], f)  # this tick's, for next

@@ -385,7 +385,9 @@ class HapticLoop:
 
         Every tick then renders ``f_z = K (position − z) − B ż + force`` along ``+z`` (N), with
         ``K`` and ``B`` the wall's stiffness and signed damping, whether or not the handle is
-        below a surface, and every tick counts as in contact. A leader that renders a received
+        below a surface. A coupling has no surface: its ticks book no contact, penetration,
+        pulling or rendering error, and a PC that reads the geometry gets no pull direction
+        (``g = f_ref``). A leader that renders a received
         force has ``K = B = 0``; a follower's position controller is ``(K, B) = (k_p, k_d)``
         on the received position. Call it once per packet; it only writes two numbers.
 

@@ -315,9 +315,10 @@ def sense(cfg, st, tk, qpos, idx, hist, lsq_c, io, acc):
     # 4. wall
     fz = 0.0
     if contact:
-        acc[L.A_CONTACT] += 1.0
-        if pen > acc[L.A_MAXPEN]:
-            acc[L.A_MAXPEN] = pen
+        if not coupled:  # a coupling has no surface: no contact, penetration or pulling to book
+            acc[L.A_CONTACT] += 1.0
+            if pen > acc[L.A_MAXPEN]:
+                acc[L.A_MAXPEN] = pen
         fz = cfg[L.C_KW] * pen - cfg[L.C_BW] * zd
         if coupled:  # teleoperation: a coupling to a received position, plus a received force
             fz += cfg[L.C_FEXT]
@@ -381,7 +382,7 @@ def sense(cfg, st, tk, qpos, idx, hist, lsq_c, io, acc):
     # force's component along the wall force (along the wall's normal while it renders
     # nothing); in the Cartesian port and out of contact g = f_ref (L.K_PULL = 0)
     if cfg[L.C_GEO] != 0.0:
-        if contact and not cart:
+        if contact and not cart and not coupled:
             gz = fz if fz != 0.0 else 1.0
             _put3(io, L.IO_G, a02 / b0 * gz, a12 / b1 * gz, a22 / b2 * gz)
             tk[L.K_PULL] = 1.0
@@ -397,7 +398,7 @@ def sense(cfg, st, tk, qpos, idx, hist, lsq_c, io, acc):
     for k in range(12):  # A then b (K_B = K_A + 9)
         tk[L.K_A + k] = ab[k]
     tk[L.K_PEN] = pen
-    tk[L.K_CONTACT] = 1.0 if contact else 0.0
+    tk[L.K_CONTACT] = 1.0 if contact and not coupled else 0.0
     tk[L.K_FZ] = fz
     tk[L.K_S] = s
     tk[L.K_R] = r0

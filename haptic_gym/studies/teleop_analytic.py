@@ -30,7 +30,6 @@ exchanged from Python every ``per`` ticks. It is what the model must match.
 
 from __future__ import annotations
 
-import math
 from collections import deque
 from dataclasses import dataclass, replace
 
@@ -151,20 +150,40 @@ def spectral_radius(p: PFLoop) -> float:
     return float(max(abs(np.linalg.eigvals(a))))
 
 
-def boundary_stiffness(p: PFLoop, hi: float = 1e6, rtol: float = 1e-6) -> float:
-    """The largest remote stiffness ``k_e`` (N/m) below which the loop is stable (bisection;
-    0.0 when it is unstable already on a soft wall, ``hi`` when stable up to it)."""
-    lo = 1.0
-    if spectral_radius(replace(p, k_e=lo)) >= 1.0:
+def boundary_stiffness(p: PFLoop, hi: float = 1e6, rtol: float = 1e-6, grid: int = 64) -> float:
+    """The first remote stiffness ``k_e`` (N/m) at which the loop goes unstable, from soft walls
+    up: ``ρ`` on a log grid of ``grid`` points from 1 N/m to ``hi``, then bisection of the first
+    stable → unstable bracket.
+
+    Returns 0.0 when the loop is unstable already at 1 N/m, ``hi`` when it is stable on the
+    whole grid.
+
+    Raises:
+        ValueError: when the loop is stable again above the first crossing on the grid: its
+            stable walls are not an interval, so no single boundary describes it. A stable
+            band narrower than the grid's step (``hi^(1/grid)``, 24 % at the defaults) can go
+            unseen.
+    """
+    ks = np.geomspace(1.0, hi, grid)
+    stable = [spectral_radius(replace(p, k_e=float(k))) < 1.0 for k in ks]
+    if not stable[0]:
         return 0.0
-    if spectral_radius(replace(p, k_e=hi)) < 1.0:
+    if all(stable):
         return hi
-    while hi - lo > rtol * hi:
-        mid = math.sqrt(lo * hi) if hi > 100.0 * lo else 0.5 * (lo + hi)
+    i = stable.index(False)
+    if any(stable[i:]):
+        j = i + stable[i:].index(True)
+        raise ValueError(
+            f"the loop is unstable at k_e = {ks[i]:.4g} N/m and stable again at {ks[j]:.4g} "
+            "N/m: its stable walls are not an interval"
+        )
+    lo, up = float(ks[i - 1]), float(ks[i])
+    while up - lo > rtol * up:
+        mid = 0.5 * (lo + up)
         if spectral_radius(replace(p, k_e=mid)) < 1.0:
             lo = mid
         else:
-            hi = mid
+            up = mid
     return lo
 
 
@@ -173,7 +192,8 @@ def simulate(p: PFLoop, periods: int, x0: float = 1e-3) -> np.ndarray:
     :func:`spectral_radius`) from the follower displaced ``x0`` (m) into the wall.
 
     Returns:
-        Per packet period, the norm of the devices' state ``(x_l, v_l·Ts, x_f, v_f·Ts)``.
+        Per packet period (rows), the devices' state ``(x_l, v_l·Ts, x_f, v_f·Ts)`` (m) at its
+        start.
     """
     phl, gal = _zoh(p.m_l, p.k_h, p.b_h + p.b_l, p.ts)
     phf, gaf = _zoh(p.m_f, p.k_e, p.b_e + p.b_f, p.ts)
@@ -184,15 +204,14 @@ def simulate(p: PFLoop, periods: int, x0: float = 1e-3) -> np.ndarray:
     f_r = 0.0
     fwd: deque[float] = deque([0.0] * p.d)
     back: deque[float] = deque([0.0] * p.d)
-    out = np.empty(periods)
+    out = np.empty((periods, 4))
     for k in range(periods * p.per):
         if k % p.per == 0:
             fwd.append(float(xl[0]))
             back.append(p.k_e * float(xf[0]) + p.b_e * float(xf[1]))
             x_d = fwd.popleft()
             f_r = back.popleft()
-            j = k // p.per
-            out[j] = math.hypot(xl[0], xl[1] * p.ts, xf[0], xf[1] * p.ts)
+            out[k // p.per] = (xl[0], xl[1] * p.ts, xf[0], xf[1] * p.ts)
         u_l = -f_r
         u_f = p.kp * (x_d - xf[0]) - p.kd * (xf[0] - xf_prev) / p.ts
         xf_prev = float(xf[0])
@@ -226,8 +245,8 @@ def mujoco_pair(
         limit: Each motor's force limit (N); ``None``: none (1 MN, the analytic checks').
 
     Returns:
-        Per packet period, the norm of ``(x_l, v_l·Ts, x_f, v_f·Ts)`` (slide positions from
-        their rest, velocities from MuJoCo), ``nan`` from a divergence on.
+        As :func:`simulate`: per packet period, ``(x_l, v_l·Ts, x_f, v_f·Ts)`` (slide
+        positions from their rest, velocities from MuJoCo); ``nan`` from a divergence on.
     """
     from haptic_gym.device.actuators import Actuators
     from haptic_gym.device.slider import SliderDevice
@@ -269,11 +288,11 @@ def mujoco_pair(
     dl, df = lead.device, fol.device
     fwd: deque[float] = deque([0.0] * p.d)
     back: deque[float] = deque([0.0] * p.d)
-    out = np.full(periods, np.nan)
+    out = np.full((periods, 4), np.nan)
     for j in range(periods):
         xl, vl = float(dl.data.qpos[dl.qadr]), float(dl.data.qvel[dl.dadr])
         xf, vf = float(df.data.qpos[df.qadr]), float(df.data.qvel[df.dadr])
-        out[j] = math.hypot(xl, vl * p.ts, xf, vf * p.ts)
+        out[j] = (xl, vl * p.ts, xf, vf * p.ts)
         fwd.append(xl)
         back.append(p.k_e * xf + p.b_e * vf)  # the force the follower applies to the wall
         lead.couple(z0, -back.popleft())
