@@ -20,6 +20,7 @@ from haptic_gym.studies.teleop_analytic import (
     simulate,
     spectral_radius,
 )
+from haptic_gym.world.channel import ChannelConfig
 
 DELAYS_MS = (1, 2, 5, 10, 25, 50)
 
@@ -114,3 +115,38 @@ def test_tdpa_on_both_sides_holds_the_pair_past_the_boundary(factor) -> None:
         assert np.all(np.isfinite(held)) and held[-1] < 1e-4 and held[-1] < held[500], observer
         if observer == "power":
             assert min(min(e) for e in energies) >= -1e-12
+
+
+@pytest.mark.parametrize(
+    "channel",
+    [
+        ChannelConfig(delay_s=0.010, jitter_s=0.002, reorder=True, loss=0.1, burst=3.0),
+        ChannelConfig(delay_s=0.010, codec="deadband", k=0.1),
+    ],
+    ids=["jitter-reorder-loss", "deadband"],
+)
+def test_tdpa_holds_the_pair_over_a_lossy_channel(channel) -> None:
+    """The channel's models in the loop (both ways): 10 ms with 2 ms of exponential jitter,
+    reordering and 10 % Gilbert-Elliott loss in bursts of 3, or the perceptual deadband
+    (k = 0.1). Past the boundary (1.5x) the pair without a PC saturates; TDPA on both sides
+    settles it, and the power form's observed energy stays at or above zero: the receivers
+    keep the largest energy seen, so a lost or late packet only understates the peer's
+    (measured: 11.9 and 10.4 mm without a PC, 0.047 and 0.060 mm with TDPA, power form)."""
+    p = PFLoop().with_delay(0.010)
+    q = replace(p, k_e=1.5 * boundary_stiffness(p))
+    kw = dict(limit=30.0, channels=(channel, channel), seed=1)
+    assert _norm(mujoco_pair(q, 1000, **kw))[-1] > 5e-3
+    energies: list = []
+    held = _norm(mujoco_pair(q, 1000, pc="tdpa", observer="power", energies=energies, **kw))
+    assert held[-1] < 1e-4 and held[-1] < held[500]
+    assert min(min(e) for e in energies) >= -1e-12
+
+
+def test_a_constant_delay_channel_is_the_models_queue() -> None:
+    """``channels`` of a constant 10 ms are the model's ``d = 10`` packets exactly, and a
+    channel at another packet rate is refused."""
+    p = replace(PFLoop().with_delay(0.010), k_e=3000.0)
+    c = ChannelConfig(delay_s=0.010)
+    np.testing.assert_array_equal(mujoco_pair(p, 300), mujoco_pair(p, 300, channels=(c, c)))
+    with pytest.raises(ValueError, match="the forward channel's rate must be the pair's packet"):
+        mujoco_pair(p, 10, channels=(ChannelConfig(rate=500.0), c))

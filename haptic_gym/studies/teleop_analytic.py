@@ -32,6 +32,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -229,6 +230,8 @@ def mujoco_pair(
     observer: str = "displacement",
     energies: list | None = None,
     limit: float | None = None,
+    channels: tuple[Any, Any] | None = None,
+    seed: int = 0,
 ) -> np.ndarray:
     """The loop in MuJoCo, from the follower displaced ``x0`` (m): as :func:`simulate`.
 
@@ -243,6 +246,10 @@ def mujoco_pair(
         observer: The PCs' observer form.
         energies: When a list, gets ``(W_leader, W_follower)`` (J) after each period.
         limit: Each motor's force limit (N); ``None``: none (1 MN, the analytic checks').
+        channels: The forward and backward :class:`~haptic_gym.world.channel.ChannelConfig`
+            (their rate the loop's packet rate), in place of ``p.d`` packets of constant delay
+            each way: jitter, loss, reordering, a trace or the deadband codec in the loop.
+        seed: Seed of the channels' randomness.
 
     Returns:
         As :func:`simulate`: per packet period, ``(x_l, v_l·Ts, x_f, v_f·Ts)`` (slide
@@ -252,7 +259,9 @@ def mujoco_pair(
     from haptic_gym.device.slider import SliderDevice
     from haptic_gym.loop import HapticLoop
     from haptic_gym.passivity import make_controller
+    from haptic_gym.passivity.kernels import TP_IN, TP_PEER, TP_W
     from haptic_gym.studies.analytic import NO_LIMIT
+    from haptic_gym.world.channel import Channel, ChannelConfig
     from haptic_gym.world.hand import HandImpedance
     from haptic_gym.world.wall import Wall
 
@@ -280,31 +289,39 @@ def mujoco_pair(
         for lp in (lead, fol):
             lp.set_controller(make_controller(pc, ts=p.ts, observer=observer))
         tp_l, tp_f = np.zeros(kernels.TP_STATE_SIZE), np.zeros(kernels.TP_STATE_SIZE)
-        e_fwd: deque[float] = deque([0.0] * p.d)
-        e_back: deque[float] = deque([0.0] * p.d)
+    rate = 1.0 / (p.per * p.ts)
+    if channels is None:
+        channels = (ChannelConfig(rate=rate, delay_s=p.d / rate),) * 2
+    for name, c in zip(("forward", "backward"), channels, strict=True):
+        if abs(c.rate - rate) > 1e-9 * rate:
+            raise ValueError(
+                f"the {name} channel's rate must be the pair's packet rate {rate:g} Hz, "
+                f"got {c.rate!r}"
+            )
+    span = periods / rate
+    fwd = Channel(channels[0], span, np.random.default_rng([seed, 0]))
+    back = Channel(channels[1], span, np.random.default_rng([seed, 1]))
     z0 = lead.device.home[2]
     lead.reset(position=(0.0, 0.0, z0), target=(0.0, 0.0, z0))
     fol.reset(position=(0.0, 0.0, z0 + x0), target=(0.0, 0.0, z0))
     dl, df = lead.device, fol.device
-    fwd: deque[float] = deque([0.0] * p.d)
-    back: deque[float] = deque([0.0] * p.d)
     out = np.full((periods, 4), np.nan)
     for j in range(periods):
         xl, vl = float(dl.data.qpos[dl.qadr]), float(dl.data.qvel[dl.dadr])
         xf, vf = float(df.data.qpos[df.qadr]), float(df.data.qvel[df.dadr])
         out[j] = (xl, vl * p.ts, xf, vf * p.ts)
-        fwd.append(xl)
-        back.append(p.k_e * xf + p.b_e * vf)  # the force the follower applies to the wall
-        lead.couple(z0, -back.popleft())
-        fol.couple(z0 + fwd.popleft())
-        if tp_l is not None:
-            from haptic_gym.passivity.kernels import TP_IN, TP_PEER, TP_W
-
-            e_fwd.append(float(tp_l[TP_IN]))
-            e_back.append(float(tp_f[TP_IN]))
-            # the largest cumulative energy seen: in order and lossless, the newest
-            tp_l[TP_PEER] = max(tp_l[TP_PEER], e_back.popleft())
-            tp_f[TP_PEER] = max(tp_f[TP_PEER], e_fwd.popleft())
+        # each packet: the flow or effort and the sender's cumulative input energy
+        fwd.send(j, (xl,), 0.0 if tp_l is None else float(tp_l[TP_IN]))
+        # the force the follower applies to the wall
+        back.send(j, (p.k_e * xf + p.b_e * vf,), 0.0 if tp_f is None else float(tp_f[TP_IN]))
+        t = j / rate
+        fwd.receive(t)
+        back.receive(t)
+        lead.couple(z0, -float(back.payload[0]))
+        fol.couple(z0 + float(fwd.payload[0]))
+        if tp_l is not None:  # the largest cumulative energy each receiver has seen
+            tp_l[TP_PEER] = back.energy
+            tp_f[TP_PEER] = fwd.energy
         lead.run(p.per, two_port=tp_l)
         fol.run(p.per, two_port=tp_f)
         if energies is not None and tp_l is not None:
