@@ -490,21 +490,27 @@ def actuate(cfg, st, tk, io, out, pend, buf, ctrl, spring, idx, acc):
     st[L.S_H + 1] = h1
     st[L.S_H + 2] = h2
     contact = tk[L.K_CONTACT] != 0.0
+    tracing = buf.shape[0] > 0
+    # the applied force J⁻ᵀ τ_applied, once, for whichever of the rendering error, the
+    # Cartesian port's held force and the trace needs it
+    if contact or cart or tracing:
+        fa = _force(a00, a01, a02, a10, a11, a12, a20, a21, a22, b0, b1, b2, h0, h1, h2)
+    else:
+        fa = (0.0, 0.0, 0.0)
     if contact:
         if (a02 * k0 / b0 + a12 * k1 / b1 + a22 * k2 / b2) < cfg[L.C_PULL]:
             acc[L.A_INV] += 1.0  # the commanded force pulls into the wall
-        # the rendering error, as metrics' force_rms_error: f_applied = J⁻ᵀ τ_applied against
-        # the reference ref_scale·f_wall (along +z)
-        fa = _force(a00, a01, a02, a10, a11, a12, a20, a21, a22, b0, b1, b2, h0, h1, h2)
+        # the rendering error, as metrics' force_rms_error: f_applied against the reference
+        # ref_scale·f_wall (along +z)
         rz = tk[L.K_S] * tk[L.K_FZ]
         ez = fa[2] - rz
         acc[L.A_FERR] += fa[0] * fa[0] + fa[1] * fa[1] + ez * ez
     if cart:
-        st[L.S_FH], st[L.S_FH + 1], st[L.S_FH + 2] = _force(
-            a00, a01, a02, a10, a11, a12, a20, a21, a22, b0, b1, b2, h0, h1, h2
-        )
+        st[L.S_FH] = fa[0]
+        st[L.S_FH + 1] = fa[1]
+        st[L.S_FH + 2] = fa[2]
     # trace
-    if buf.shape[0] > 0:
+    if tracing:
         tn = int(st[L.S_TN])
         if tn < buf.shape[0]:
             w0 = st[L.S_W]
@@ -562,7 +568,6 @@ def actuate(cfg, st, tk, io, out, pend, buf, ctrl, spring, idx, acc):
             row[L.T_TAUAPP] = h0
             row[L.T_TAUAPP + 1] = h1
             row[L.T_TAUAPP + 2] = h2
-            fa = _force(a00, a01, a02, a10, a11, a12, a20, a21, a22, b0, b1, b2, h0, h1, h2)
             fc = _force(a00, a01, a02, a10, a11, a12, a20, a21, a22, b0, b1, b2, k0, k1, k2)
             for k in range(3):
                 row[L.T_FAPP + k] = fa[k]

@@ -866,17 +866,27 @@ def _step_core(
     if not _finite_inputs(f0 + f1 + f2 + v0 + v1 + v2 + w, m0, m1, m2):
         return BAD_INPUT, state, old
     e = s0 - w
+    acted, c0, c1, c2, diss, a, ao = _decide(
+        pc_id, ts, cap, drain, geo, e, f0, f1, f2, v0, v1, v2, m0, m1, m2
+    )
+    e_after = e + diss if acted and power else e
+    return OK, (e_after, c0, c1, c2), (c0, c1, c2, e, diss, a, ao)
+
+
+@_njit
+def _decide(pc_id, ts, cap, drain, geo, e, f0, f1, f2, v0, v1, v2, m0, m1, m2):
+    """The demand on the observed energy ``e`` (J; with a horizon, ``drain > 0``, as
+    ``PassivityController.demand_energy``), then the PC's decision when it is negative:
+    ``(acted, c0, c1, c2, dissipated, alpha, alpha_o)``. Shared by the one-port step and the
+    two-port side."""
     ea = e
-    if drain > 0.0:  # the horizon's demand (PassivityController.demand_energy)
+    if drain > 0.0:
         out = ts * (f0 * v0 + f1 * v1 + f2 * v2)
         ea = (e * drain if e > 0.0 else e) - (out if out > 0.0 else 0.0)
     if ea < 0.0:
         c0, c1, c2, diss, a, ao = _k3(pc_id, ts, cap, geo, f0, f1, f2, v0, v1, v2, ea, m0, m1, m2)
-        e_after = e + diss if power else e
-    else:
-        c0, c1, c2, diss, a, ao = f0, f1, f2, 0.0, 0.0, 0.0
-        e_after = e
-    return OK, (e_after, c0, c1, c2), (c0, c1, c2, e, diss, a, ao)
+        return True, c0, c1, c2, diss, a, ao
+    return False, f0, f1, f2, 0.0, 0.0, 0.0
 
 
 @_njit
@@ -1152,16 +1162,11 @@ def _two_port_core(
         # measured: the reference's work minus the force actually held
         e_pc += w - _observe(False, dx_from_v, ts, f0, f1, f2, v0, v1, v2, d0, d1, d2, h0, h1, h2)
     e = state[7] - e_out + e_pc
-    ea = e
-    if drain > 0.0:  # the horizon's demand, as _step_core
-        out = ts * (f0 * v0 + f1 * v1 + f2 * v2)
-        ea = (e * drain if e > 0.0 else e) - (out if out > 0.0 else 0.0)
-    if ea < 0.0:
-        c0, c1, c2, diss, a, ao = _k3(pc_id, ts, cap, geo, f0, f1, f2, v0, v1, v2, ea, m0, m1, m2)
-        if power:  # the power form books the PC's dissipation when it is commanded
-            e_pc += diss
-    else:
-        c0, c1, c2, diss, a, ao = f0, f1, f2, 0.0, 0.0, 0.0
+    acted, c0, c1, c2, diss, a, ao = _decide(
+        pc_id, ts, cap, drain, geo, e, f0, f1, f2, v0, v1, v2, m0, m1, m2
+    )
+    if acted and power:  # the power form books the PC's dissipation when it is commanded
+        e_pc += diss
     e_after = state[7] - e_out + e_pc
     return (
         OK,
@@ -1371,7 +1376,8 @@ def plugin_step(fn: Callable[..., Any], owner: str = "") -> Any:
 
     k3 = numba.njit(decision)
     # the built-ins' own step, compiled again with the plug-in's decision in place of _k3
-    step = rebind(pc_step, _step_core=rebind(_step_core, _k3=k3))
+    decide = rebind(_decide, _k3=k3)
+    step = rebind(pc_step, _step_core=rebind(_step_core, _decide=decide))
     try:  # compiled now (not run), so that a failure is a refusal, not a mid-run divergence
         arr = numba.typeof(np.zeros(3))
         step.compile((numba.typeof(PLUGIN_ID), *([arr] * 8)))
